@@ -1,0 +1,46 @@
+"""pomona's frozen core types. Conventions: ``docs/conventions.md``."""
+
+from __future__ import annotations
+
+from pomona.core.camera import CameraIntrinsics, DistortionModel, StereoRig
+from pomona.core.detections import Detections, mask_box_xyxy_px
+from pomona.core.frames import RGBDFrame, StereoFrame
+from pomona.core.labeled import LabeledFrame
+from pomona.core.results import (
+    CSV_COLUMNS,
+    QUALITY_FLAGS,
+    SCHEMA_VERSION,
+    Fruit,
+    FruitQuality,
+    SceneResult,
+    fruits_from_csv,
+    results_from_json,
+    results_to_csv,
+    results_to_json,
+)
+from pomona.core.rle import mask_to_rle, rle_to_mask
+from pomona.core.transform import Transform
+
+__all__ = [
+    "CSV_COLUMNS",
+    "QUALITY_FLAGS",
+    "SCHEMA_VERSION",
+    "CameraIntrinsics",
+    "Detections",
+    "DistortionModel",
+    "Fruit",
+    "FruitQuality",
+    "LabeledFrame",
+    "RGBDFrame",
+    "SceneResult",
+    "StereoFrame",
+    "StereoRig",
+    "Transform",
+    "fruits_from_csv",
+    "mask_box_xyxy_px",
+    "mask_to_rle",
+    "results_from_json",
+    "results_to_csv",
+    "results_to_json",
+    "rle_to_mask",
+]

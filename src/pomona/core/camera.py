@@ -1,0 +1,367 @@
+"""Camera models: pinhole intrinsics with lens distortion, and a two-camera stereo rig.
+
+Pixel convention (docs/conventions.md): pixel (u, v) = (0, 0) is the *centre* of the top-left
+pixel; u grows to the right, v downwards. A camera-frame point (x, y, z), z forward, projects to
+
+    u = fx · x / z + cx,    v = fy · y / z + cy                    (pinhole, no distortion)
+
+which is OpenCV's convention, so ``K`` can be passed to OpenCV functions unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal, get_args
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.core._validate import finite_float, positive_int
+from pomona.core.transform import Transform
+from pomona.errors import InputError
+
+DistortionModel = Literal["none", "opencv", "fisheye"]
+"""``"opencv"``: OpenCV's radial–tangential model (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1..s4[,
+τx, τy]]]]), also called plumb_bob, radtan or Brown–Conrady; ``"fisheye"``: OpenCV's equidistant
+fisheye model (k1..k4), also called Kannala–Brandt; ``"none"``: ideal pinhole."""
+
+_MODEL_ALIASES: dict[str, DistortionModel] = {
+    "none": "none",
+    "pinhole": "none",
+    "opencv": "opencv",
+    "plumb_bob": "opencv",
+    "radtan": "opencv",
+    "brown_conrady": "opencv",
+    "modified_brown_conrady": "opencv",
+    "rational_polynomial": "opencv",
+    "fisheye": "fisheye",
+    "equidistant": "fisheye",
+    "kannala_brandt": "fisheye",
+    "kannala_brandt4": "fisheye",
+}
+_COEFF_COUNTS: dict[DistortionModel, tuple[int, ...]] = {
+    "none": (0,),
+    "opencv": (4, 5, 8, 12, 14),
+    "fisheye": (4,),
+}
+
+
+def _distortion_model(value: object) -> DistortionModel:
+    key = str(value).strip().lower().replace("-", "_").replace(" ", "_")
+    if key not in _MODEL_ALIASES:
+        raise InputError(
+            "CameraIntrinsics.distortion_model",
+            f"one of {list(get_args(DistortionModel))} (or an alias such as plumb_bob, radtan, "
+            "equidistant)",
+            repr(value),
+        )
+    return _MODEL_ALIASES[key]
+
+
+@dataclass(frozen=True, slots=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics of one camera for images of ``width`` × ``height`` pixels.
+
+    Args:
+        fx, fy: focal lengths in pixels (> 0).
+        cx, cy: principal point in pixels, pixel-centre convention.
+        width, height: image size in pixels that these intrinsics describe.
+        distortion_model: ``"none"``, ``"opencv"`` or ``"fisheye"`` (see :data:`DistortionModel`).
+        distortion_coeffs: coefficients in OpenCV order (empty for ``"none"``).
+        name: optional label (sensor preset or serial number).
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    distortion_model: DistortionModel = "none"
+    distortion_coeffs: tuple[float, ...] = ()
+    name: str = field(default="", compare=True)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for key in ("fx", "fy"):
+            set_(
+                self,
+                key,
+                finite_float(f"CameraIntrinsics.{key}", getattr(self, key), positive=True),
+            )
+        for key in ("cx", "cy"):
+            set_(self, key, finite_float(f"CameraIntrinsics.{key}", getattr(self, key)))
+        for key in ("width", "height"):
+            set_(self, key, positive_int(f"CameraIntrinsics.{key}", getattr(self, key)))
+        model = _distortion_model(self.distortion_model)
+        coeffs = tuple(
+            finite_float(f"CameraIntrinsics.distortion_coeffs[{i}]", c)
+            for i, c in enumerate(self.distortion_coeffs)
+        )
+        if model == "none" and any(c != 0.0 for c in coeffs):
+            raise InputError(
+                "CameraIntrinsics.distortion_coeffs",
+                "no coefficients (or all zero) for distortion_model 'none'",
+                str(list(coeffs)),
+            )
+        if model == "none":
+            coeffs = ()
+        if len(coeffs) not in _COEFF_COUNTS[model]:
+            raise InputError(
+                "CameraIntrinsics.distortion_coeffs",
+                f"{' or '.join(map(str, _COEFF_COUNTS[model]))} coefficients for model '{model}'",
+                f"{len(coeffs)} coefficients",
+            )
+        set_(self, "distortion_model", model)
+        set_(self, "distortion_coeffs", coeffs)
+        set_(self, "name", str(self.name))
+
+    # -- views ----------------------------------------------------------------------------------
+    @property
+    def K(self) -> NDArray[np.float64]:
+        """3x3 camera matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` (a new array)."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def dist_coeffs(self) -> NDArray[np.float64]:
+        """Distortion coefficients as a float64 array (OpenCV's ``distCoeffs``)."""
+        return np.array(self.distortion_coeffs, dtype=np.float64)
+
+    @property
+    def resolution_wh(self) -> tuple[int, int]:
+        """``(width, height)`` in pixels."""
+        return (self.width, self.height)
+
+    @property
+    def shape_hw(self) -> tuple[int, int]:
+        """``(height, width)``: the shape of an image these intrinsics describe."""
+        return (self.height, self.width)
+
+    @property
+    def has_distortion(self) -> bool:
+        """True when any distortion coefficient is non-zero."""
+        return any(c != 0.0 for c in self.distortion_coeffs)
+
+    @property
+    def fov_deg(self) -> tuple[float, float]:
+        """Horizontal and vertical field of view of the undistorted pinhole, in degrees."""
+        h = np.degrees(
+            np.arctan((self.cx + 0.5) / self.fx) + np.arctan((self.width - 0.5 - self.cx) / self.fx)
+        )
+        v = np.degrees(
+            np.arctan((self.cy + 0.5) / self.fy)
+            + np.arctan((self.height - 0.5 - self.cy) / self.fy)
+        )
+        return (float(h), float(v))
+
+    # -- derived intrinsics ---------------------------------------------------------------------
+    def scaled(self, *, width: int, height: int) -> CameraIntrinsics:
+        """Intrinsics for the same camera with its image resized to ``width`` × ``height``.
+
+        With sx = width'/width (likewise sy) and pixel centres at integers (docs/conventions.md):
+        ``fx' = sx·fx``, ``cx' = sx·(cx + 0.5) − 0.5`` (the image edge at −0.5 stays at −0.5).
+        Distortion coefficients act on normalised coordinates and are unchanged.
+        """
+        w = positive_int("scaled width", width)
+        h = positive_int("scaled height", height)
+        sx, sy = w / self.width, h / self.height
+        return CameraIntrinsics(
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=sx * (self.cx + 0.5) - 0.5,
+            cy=sy * (self.cy + 0.5) - 0.5,
+            width=w,
+            height=h,
+            distortion_model=self.distortion_model,
+            distortion_coeffs=self.distortion_coeffs,
+            name=self.name,
+        )
+
+    def cropped(self, *, x0: int, y0: int, width: int, height: int) -> CameraIntrinsics:
+        """Intrinsics of the crop ``image[y0:y0+height, x0:x0+width]``: ``cx' = cx − x0``."""
+        w = positive_int("crop width", width)
+        h = positive_int("crop height", height)
+        if not (x0 >= 0 and y0 >= 0 and x0 + w <= self.width and y0 + h <= self.height):
+            raise InputError(
+                "crop window",
+                f"inside the {self.width}x{self.height} image",
+                f"x0={x0}, y0={y0}, width={w}, height={h}",
+            )
+        return CameraIntrinsics(
+            fx=self.fx,
+            fy=self.fy,
+            cx=self.cx - x0,
+            cy=self.cy - y0,
+            width=w,
+            height=h,
+            distortion_model=self.distortion_model,
+            distortion_coeffs=self.distortion_coeffs,
+            name=self.name,
+        )
+
+    def with_focal_scale(self, factor: float) -> CameraIntrinsics:
+        """Same camera with both focal lengths multiplied by ``factor`` (focal calibration)."""
+        f = finite_float("focal scale factor", factor, positive=True)
+        return CameraIntrinsics(
+            fx=self.fx * f,
+            fy=self.fy * f,
+            cx=self.cx,
+            cy=self.cy,
+            width=self.width,
+            height=self.height,
+            distortion_model=self.distortion_model,
+            distortion_coeffs=self.distortion_coeffs,
+            name=self.name,
+        )
+
+    def without_distortion(self) -> CameraIntrinsics:
+        """The same K with distortion model ``"none"`` (for undistorted images)."""
+        return CameraIntrinsics(
+            self.fx, self.fy, self.cx, self.cy, self.width, self.height, "none", (), self.name
+        )
+
+    @classmethod
+    def from_K(
+        cls,
+        K: Any,
+        *,
+        width: int,
+        height: int,
+        distortion_model: str = "none",
+        distortion_coeffs: Any = (),
+        name: str = "",
+    ) -> CameraIntrinsics:
+        """From a 3x3 camera matrix (zero skew required)."""
+        m = np.asarray(K, dtype=np.float64)
+        if m.shape != (3, 3):
+            raise InputError("K", "a 3x3 camera matrix", f"shape {m.shape}")
+        if abs(m[0, 1]) > 1e-9 or not np.allclose(m[2], [0.0, 0.0, 1.0]) or abs(m[1, 0]) > 1e-9:
+            raise InputError(
+                "K", "[[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)", str(m.tolist())
+            )
+        coeffs = tuple(float(c) for c in np.asarray(distortion_coeffs, dtype=np.float64).ravel())
+        return cls(
+            fx=float(m[0, 0]),
+            fy=float(m[1, 1]),
+            cx=float(m[0, 2]),
+            cy=float(m[1, 2]),
+            width=width,
+            height=height,
+            distortion_model=_distortion_model(distortion_model),
+            distortion_coeffs=coeffs,
+            name=name,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict; :meth:`from_dict` reads it back identically."""
+        return {
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "width": self.width,
+            "height": self.height,
+            "distortion_model": self.distortion_model,
+            "distortion_coeffs": list(self.distortion_coeffs),
+            "name": self.name,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> CameraIntrinsics:
+        """Inverse of :meth:`to_dict`; also accepts a ``K`` matrix instead of fx/fy/cx/cy."""
+        try:
+            if "K" in data and "fx" not in data:
+                return cls.from_K(
+                    data["K"],
+                    width=data["width"],
+                    height=data["height"],
+                    distortion_model=data.get("distortion_model", "none"),
+                    distortion_coeffs=data.get("distortion_coeffs", ()),
+                    name=data.get("name", ""),
+                )
+            return cls(
+                fx=data["fx"],
+                fy=data["fy"],
+                cx=data["cx"],
+                cy=data["cy"],
+                width=data["width"],
+                height=data["height"],
+                distortion_model=data.get("distortion_model", "none"),
+                distortion_coeffs=tuple(data.get("distortion_coeffs", ())),
+                name=data.get("name", ""),
+            )
+        except KeyError as missing:
+            raise InputError(
+                "camera intrinsics", f"a field {missing}", f"fields {sorted(data)}"
+            ) from None
+
+
+@dataclass(frozen=True, slots=True)
+class StereoRig:
+    """Two calibrated cameras and the transform from the left to the right camera frame.
+
+    ``right_from_left`` maps a point in the left camera frame into the right camera frame
+    (OpenCV ``stereoCalibrate``'s R, T). For a rectified parallel rig it is a pure translation
+    ``(−B, 0, 0)`` where ``B`` is the baseline.
+    """
+
+    left: CameraIntrinsics
+    right: CameraIntrinsics
+    right_from_left: Transform
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        for side in ("left", "right"):
+            if not isinstance(getattr(self, side), CameraIntrinsics):
+                raise InputError(f"StereoRig.{side}", "CameraIntrinsics", repr(getattr(self, side)))
+        t = self.right_from_left
+        if not isinstance(t, Transform):
+            raise InputError("StereoRig.right_from_left", "Transform", repr(t))
+        if (t.to_frame, t.from_frame) != ("right", "left"):
+            raise InputError(
+                "StereoRig.right_from_left",
+                "a Transform with to_frame='right', from_frame='left'",
+                f"{t.name}",
+            )
+        if self.baseline_m <= 0:
+            raise InputError("StereoRig.right_from_left", "a non-zero baseline", "zero translation")
+
+    @property
+    def baseline_m(self) -> float:
+        """Distance between the optical centres in metres (‖T‖)."""
+        return float(np.linalg.norm(self.right_from_left.translation_m))
+
+    @classmethod
+    def parallel(
+        cls, intrinsics: CameraIntrinsics, *, baseline_m: float, name: str = ""
+    ) -> StereoRig:
+        """An ideal rectified rig: identical cameras, the right one ``baseline_m`` to the right."""
+        b = finite_float("baseline_m", baseline_m, positive=True)
+        return cls(
+            left=intrinsics,
+            right=intrinsics,
+            right_from_left=Transform(np.eye(3), np.array([-b, 0.0, 0.0]), "right", "left"),
+            name=name,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict; :meth:`from_dict` reads it back identically."""
+        return {
+            "left": self.left.to_dict(),
+            "right": self.right.to_dict(),
+            "right_from_left": self.right_from_left.to_dict(),
+            "name": self.name,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StereoRig:
+        """Inverse of :meth:`to_dict`."""
+        try:
+            return cls(
+                left=CameraIntrinsics.from_dict(data["left"]),
+                right=CameraIntrinsics.from_dict(data["right"]),
+                right_from_left=Transform.from_dict(data["right_from_left"]),
+                name=data.get("name", ""),
+            )
+        except KeyError as missing:
+            raise InputError("stereo rig", f"a field {missing}", f"fields {sorted(data)}") from None
