@@ -5,7 +5,7 @@ from __future__ import annotations
 from pomona.core.camera import CameraIntrinsics, DistortionModel, StereoRig
 from pomona.core.detections import Detections, mask_box_xyxy_px
 from pomona.core.frames import RGBDFrame, StereoFrame
-from pomona.core.labeled import LabeledFrame
+from pomona.core.labeled import SEMANTIC_CLASSES, LabeledFrame
 from pomona.core.results import (
     CSV_COLUMNS,
     QUALITY_FLAGS,
@@ -25,6 +25,7 @@ __all__ = [
     "CSV_COLUMNS",
     "QUALITY_FLAGS",
     "SCHEMA_VERSION",
+    "SEMANTIC_CLASSES",
     "CameraIntrinsics",
     "Detections",
     "DistortionModel",

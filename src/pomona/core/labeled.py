@@ -7,10 +7,19 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.core._validate import readonly
 from pomona.core.detections import Detections
 from pomona.core.frames import RGBDFrame
 from pomona.core.results import Fruit
-from pomona.errors import InputError
+from pomona.core.transform import Transform
+from pomona.errors import InputError, describe_array
+
+SEMANTIC_CLASSES = ("background", "fruit", "leaf", "branch", "stem")
+"""Default class ids of a semantic label map: 0 background (sky, ground, far canopy), 1 fruit,
+2 leaf, 3 branch (and twigs), 4 stem (peduncle). 004's four classes merge stem into branch."""
 
 
 @dataclass(frozen=True, eq=False, slots=True)
@@ -25,12 +34,18 @@ class LabeledFrame:
             ``"diameter_polar_mm"`` (caliper), ``"occluded"`` (bool), ``"visible_fraction"``.
         fruits: ground-truth 3D fruits where known (synthetic scenes), index-aligned with
             ``truth`` when both are given.
+        semantic: optional (H, W) integer class map (ids into ``semantic_names``).
+        semantic_names: names of the semantic class ids (default :data:`SEMANTIC_CLASSES`).
+        camera_pose: optional ``world_from_camera`` transform (synthetic scenes, robot logs).
         source: where it came from (file paths by role: ``{"color": ..., "depth": ...}``).
     """
 
     frame: RGBDFrame
     truth: Detections
     fruits: tuple[Fruit, ...] = ()
+    semantic: NDArray[np.int32] | None = None
+    semantic_names: tuple[str, ...] = SEMANTIC_CLASSES
+    camera_pose: Transform | None = None
     source: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -52,6 +67,20 @@ class LabeledFrame:
                 str(len(fruits)),
             )
         object.__setattr__(self, "fruits", fruits)
+        if self.semantic is not None:
+            sem = np.asarray(self.semantic)
+            if sem.shape != self.frame.shape_hw or sem.dtype.kind not in "iu":
+                raise InputError(
+                    f"frame '{self.frame.frame_id}' semantic map",
+                    f"integer array of shape {self.frame.shape_hw} like the frame",
+                    describe_array(sem),
+                )
+            object.__setattr__(self, "semantic", readonly(sem.astype(np.int32, copy=True)))
+        object.__setattr__(self, "semantic_names", tuple(str(n) for n in self.semantic_names))
+        if self.camera_pose is not None and not isinstance(self.camera_pose, Transform):
+            raise InputError(
+                "LabeledFrame.camera_pose", "Transform", type(self.camera_pose).__name__
+            )
         object.__setattr__(
             self, "source", MappingProxyType({str(k): str(v) for k, v in self.source.items()})
         )

@@ -52,7 +52,8 @@ def _opt_vec(
         norm = float(np.linalg.norm(vec))
         if norm < 1e-12:
             raise InputError(name, "a non-zero direction", "the zero vector")
-        vec = frozen_array(name, vec / norm, dtype=np.float64, shape=(3,))
+        if abs(norm - 1.0) > 1e-12:  # leave unit vectors bit-identical (exact round trips)
+            vec = frozen_array(name, vec / norm, dtype=np.float64, shape=(3,))
     return vec
 
 

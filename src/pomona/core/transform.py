@@ -126,7 +126,9 @@ class Transform:
 
     def as_rotvec(self) -> NDArray[np.float64]:
         """Axis-angle vector in radians."""
-        return np.asarray(Rotation.from_matrix(np.array(self.rotation)).as_rotvec(), dtype=np.float64)
+        return np.asarray(
+            Rotation.from_matrix(np.array(self.rotation)).as_rotvec(), dtype=np.float64
+        )
 
     def as_quaternion_xyzw(self) -> NDArray[np.float64]:
         """Unit quaternion in (x, y, z, w) order with w >= 0."""

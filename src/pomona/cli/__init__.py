@@ -1,0 +1,43 @@
+"""The ``pomona`` command line.
+
+Each subcommand is a thin, typed wrapper around the public library. Any :class:`PomonaError`
+(bad input, unreadable file, missing optional extra) becomes a one-line red message on stderr and
+exit status 1; usage errors exit with status 2. ``eval`` and ``bench`` commands print a readable
+table and, with ``--json``, the same figures as one JSON object on stdout.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from pomona.cli.app import app
+from pomona.errors import PomonaError
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``pomona`` script; returns the exit status."""
+    from pomona.cli._console import print_error
+
+    try:
+        app(args=argv, prog_name="pomona", standalone_mode=False)
+    except PomonaError as exc:
+        print_error(str(exc))
+        return 1
+    except SystemExit as exc:  # typer.Exit / click's exit
+        return int(exc.code or 0) if isinstance(exc.code, int | None) else 1
+    except KeyboardInterrupt:
+        print_error("interrupted")
+        return 130
+    except Exception as exc:  # usage errors (typer vendors click) and anything unforeseen
+        if hasattr(exc, "exit_code") and hasattr(exc, "show"):
+            exc.show()
+            return int(exc.exit_code)
+        if type(exc).__name__ == "Abort":
+            print_error("aborted")
+            return 1
+        raise
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

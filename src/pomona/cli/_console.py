@@ -1,0 +1,89 @@
+"""Shared console helpers: one stdout console for tables, one stderr console for messages,
+progress bars that go to stderr (so ``--json`` output on stdout stays clean)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from typing import Any, TypeVar
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+T = TypeVar("T")
+
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
+
+
+def print_error(message: str) -> None:
+    """A one-line error on stderr."""
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
+
+
+def print_warning(message: str) -> None:
+    err.print(f"[yellow]warning:[/] {escape(message)}", highlight=False)
+
+
+def print_json(data: Any) -> None:
+    """One JSON object on stdout, nothing else (NaN is refused: use None)."""
+    print(json.dumps(data, indent=2, allow_nan=False, default=_json_default))
+
+
+def _json_default(value: Any) -> Any:
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> Table:
+    """A rich table with right-aligned numeric cells formatted to 4 significant digits."""
+    t = Table(title=title, title_justify="left")
+    for c in columns:
+        t.add_column(escape(c))
+    for row in rows:
+        t.add_row(*(_fmt(v) for v in row))
+    return t
+
+
+def kv_table(title: str, data: Mapping[str, Any]) -> Table:
+    """A two-column key/value table."""
+    return table(title, ("", ""), ((k, v) for k, v in data.items()))
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list | tuple):
+        return ", ".join(_fmt(v) for v in value)
+    if isinstance(value, dict):
+        return ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items())
+    return escape(str(value))
+
+
+def track(items: Iterable[T], *, description: str, total: int | None = None) -> Iterator[T]:
+    """Iterate with a progress bar on stderr (hidden when stderr is not a terminal)."""
+    columns = (
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=err, transient=False, disable=not err.is_terminal) as progress:
+        yield from progress.track(items, total=total, description=description)

@@ -1,0 +1,31 @@
+"""The typer application: command groups and their registration."""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    name="pomona",
+    help="Fruit perception for harvesting and phenotyping robots.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+dataset_app = typer.Typer(
+    help="Inspect and convert datasets (YOLO, COCO, VOC, ak-apple-rgbd, pomona).",
+    no_args_is_help=True,
+)
+eval_app = typer.Typer(
+    help="Compare a stage's output with ground truth; --json for machine-readable figures.",
+    no_args_is_help=True,
+)
+bench_app = typer.Typer(
+    help="Speed benchmarks that print comparable figures (ratios in one run).", no_args_is_help=True
+)
+app.add_typer(dataset_app, name="dataset")
+app.add_typer(eval_app, name="eval")
+app.add_typer(bench_app, name="bench")
+
+# Register commands (imports for their side effect on the apps above).
+from pomona.cli import bench, dataset, demo, evaluate, info  # noqa: E402, F401

@@ -1,0 +1,1 @@
+"""``pomona dataset show|convert``: placeholder until the dataset module lands."""

@@ -1,0 +1,1 @@
+"""``pomona demo``: placeholder, replaced below once the synthetic world lands."""

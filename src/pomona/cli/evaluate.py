@@ -1,0 +1,1 @@
+"""``pomona eval …``: placeholder."""

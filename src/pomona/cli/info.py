@@ -1,0 +1,105 @@
+"""``pomona info``: version and which optional extras are available."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.util
+import platform
+from typing import Any
+
+import typer
+
+from pomona.cli._console import kv_table, out, print_json
+from pomona.cli.app import app
+
+OPTIONAL_PACKAGES = {
+    # import name: (distribution name, pomona extra, what it enables)
+    "torch": ("torch", "torch", "deep detectors and segmenters"),
+    "torchvision": ("torchvision", "torch", "Faster/Mask R-CNN back-ends"),
+    "onnxruntime": ("onnxruntime", "onnx", "ONNX model inference"),
+    "pyrealsense2": ("pyrealsense2", "realsense", "RealSense live capture and .bag files"),
+    "rosbags": ("rosbags", "rosbag", "ROS 1/2 bag recordings"),
+    "open3d": ("open3d", "open3d", "point-cloud visualisation"),
+    "ultralytics": ("ultralytics", "(AGPL, install yourself)", "YOLO adapter"),
+}
+CORE_PACKAGES = (
+    "numpy",
+    "scipy",
+    "opencv-python-headless",
+    "scikit-image",
+    "scikit-learn",
+    "pydantic",
+)
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def collect_info() -> dict[str, Any]:
+    """Versions of pomona, Python and the core packages, and the optional extras found.
+
+    Optional packages are looked up (``importlib.util.find_spec``), not imported, so this is fast
+    and cannot fail on a broken extra.
+    """
+    from pomona import SCHEMA_VERSION, __version__
+
+    optional = {}
+    for module, (dist, extra, feature) in OPTIONAL_PACKAGES.items():
+        found = importlib.util.find_spec(module) is not None
+        optional[module] = {
+            "available": found,
+            "version": _version(dist) if found else None,
+            "extra": extra,
+            "enables": feature,
+        }
+    return {
+        "pomona": __version__,
+        "result_schema_version": SCHEMA_VERSION,
+        "python": platform.python_version(),
+        "platform": platform.platform(terse=True),
+        "core": {name: _version(name) for name in CORE_PACKAGES},
+        "optional": optional,
+    }
+
+
+@app.command()
+def info(json_: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """Show the pomona version and which optional extras are installed."""
+    data = collect_info()
+    if json_:
+        print_json(data)
+        return
+    out.print(
+        kv_table(
+            "pomona",
+            {
+                "version": data["pomona"],
+                "result schema": data["result_schema_version"],
+                "python": data["python"],
+                "platform": data["platform"],
+                **{k: v or "missing" for k, v in data["core"].items()},
+            },
+        )
+    )
+    from pomona.cli._console import table
+
+    out.print(
+        table(
+            "optional extras",
+            ("package", "available", "version", "install", "enables"),
+            (
+                (
+                    k,
+                    "yes" if v["available"] else "no",
+                    v["version"],
+                    f"pomona[{v['extra']}]" if not v["extra"].startswith("(") else v["extra"],
+                    v["enables"],
+                )
+                for k, v in data["optional"].items()
+            ),
+        )
+    )
