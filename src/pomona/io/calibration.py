@@ -1,0 +1,906 @@
+"""Read and write camera calibration files; named presets of nominal intrinsics.
+
+One small interface covers three families of files, detected from the suffix and the content:
+
+``pomona`` (``.yaml``, ``.yml``, ``.json``) — pomona's own format, written by default::
+
+    schema: pomona.camera          # or pomona.stereo_rig, pomona.transform
+    schema_version: 1
+    fx: 1040.0                     # ...the fields of CameraIntrinsics.to_dict(),
+    ...                            # StereoRig.to_dict() or Transform.to_dict()
+
+  Translations are in metres. A newer ``schema_version`` than this code knows is refused.
+
+``opencv`` (``.yaml``, ``.yml``, ``.xml``; JSON too when it carries ``opencv-matrix`` nodes) — a
+  ``cv2.FileStorage`` file, read with ``cv2.FileStorage``:
+
+  * one camera as written by OpenCV's calibration sample: ``camera_matrix``,
+    ``distortion_coefficients``, ``image_width``, ``image_height`` (``fisheye_model: 1`` marks the
+    fisheye model);
+  * a stereo pair as written by OpenCV's ``stereo_calib`` sample: ``M1, D1, M2, D2`` (its
+    ``intrinsics.yml``) and ``R, T`` (its ``extrinsics.yml``; pass that file as
+    ``extrinsics_path``). That sample records no image size: pass ``resolution_wh``.
+  * a transform: ``R`` (3×3, or a 3×1 Rodrigues vector) and ``T``, or one 4×4 matrix
+    (``transform``, ``matrix``, ``pose``, ``H`` or ``T``).
+
+  Files written here add a few string fields OpenCV ignores (``distortion_model``,
+  ``camera_name``, ``to_frame``, ``from_frame``) so that a round trip is exact. A YAML file that
+  carries ``!!opencv-matrix`` nodes but lost its ``%YAML:1.0`` first line (which FileStorage
+  needs) is read as if the line were there.
+
+  **Unit of T.** OpenCV's translations are in whatever unit the calibration board's square size
+  was given in (often millimetres, sometimes "squares"). ``translation_scale`` is the number of
+  metres per unit of ``T`` in the file: 1.0 (the default) for metres, 0.001 for millimetres.
+  Writers divide by it, so the same value reads the file back.
+
+``ros`` (``.yaml``, ``.yml``) — a ROS ``sensor_msgs/CameraInfo`` calibration file as written by
+  ``camera_calibration_parsers``: ``image_width``, ``image_height``, ``camera_name``,
+  ``camera_matrix: {rows, cols, data}``, ``distortion_model`` (``plumb_bob``,
+  ``rational_polynomial`` or ``equidistant``), ``distortion_coefficients: {rows, cols, data}``.
+
+Zero distortion coefficients in an OpenCV or ROS file without a pomona ``distortion_model`` field
+are read as distortion model ``"none"`` (the same camera, stated plainly).
+
+Every failure raises :class:`~pomona.errors.DataFileError` naming the file and what is wrong with
+it (the message of a malformed YAML file gives the line).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import cv2
+import numpy as np
+import yaml  # type: ignore[import-untyped, unused-ignore]
+from numpy.typing import NDArray
+
+from pomona.core.camera import CameraIntrinsics, StereoRig
+from pomona.core.transform import Transform
+from pomona.errors import DataFileError, InputError
+from pomona.io._paths import StrPath, as_path, read_text, require_suffix, write_text
+
+__all__ = [
+    "PRESET_INTRINSICS",
+    "SCHEMA_VERSION",
+    "CalibrationFormat",
+    "preset_intrinsics",
+    "read_intrinsics",
+    "read_stereo_rig",
+    "read_transform",
+    "write_intrinsics",
+    "write_stereo_rig",
+    "write_transform",
+]
+
+CalibrationFormat = Literal["pomona", "opencv", "ros"]
+"""File family to write: pomona's own YAML/JSON, OpenCV ``FileStorage`` or ROS ``camera_info``."""
+
+SCHEMA_VERSION = 1
+"""Version of pomona's calibration schemas that this code writes and the newest it reads."""
+
+_SCHEMA_CAMERA = "pomona.camera"
+_SCHEMA_STEREO = "pomona.stereo_rig"
+_SCHEMA_TRANSFORM = "pomona.transform"
+_SCHEMAS = (_SCHEMA_CAMERA, _SCHEMA_STEREO, _SCHEMA_TRANSFORM)
+_SUFFIXES = (".yaml", ".yml", ".json", ".xml")
+_FMT_SUFFIXES: dict[str, tuple[str, ...]] = {
+    "pomona": (".yaml", ".yml", ".json"),
+    "opencv": (".yaml", ".yml", ".xml"),
+    "ros": (".yaml", ".yml"),
+}
+_OPENCV_K = ("camera_matrix", "cameraMatrix", "K")
+_OPENCV_D = ("distortion_coefficients", "distCoeffs", "dist_coeffs", "D")
+_OPENCV_4X4 = ("transform", "matrix", "pose", "H", "T")
+_OPENCV_RT = (("R", "T"), ("R", "t"), ("rotation", "translation"), ("rvec", "tvec"))
+_ROTATION_REPAIR_TOL = 1e-4
+_T = TypeVar("_T")
+
+
+# =================================================================================================
+# presets
+# =================================================================================================
+def _from_hfov(width: int, height: int, hfov_deg: float, name: str) -> CameraIntrinsics:
+    """Square pixels, principal point at the image centre, fx from the horizontal field of view:
+    ``fx = fy = (width / 2) / tan(hfov / 2)`` (so ``CameraIntrinsics.fov_deg[0] == hfov_deg``)."""
+    f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    return CameraIntrinsics(f, f, (width - 1) / 2, (height - 1) / 2, width, height, name=name)
+
+
+# These are NOMINAL intrinsics, not the calibration of any unit: a real camera's focal length
+# differs from them by a few per cent and its principal point by tens of pixels. Use them for
+# synthetic scenes, defaults and sanity checks; calibrate (or read the factory calibration) for
+# measurements. Principal points are assumed at the image centre, (W − 1)/2, (H − 1)/2, in the
+# pixel-centre convention, except where a source gives one. No distortion.
+PRESET_INTRINSICS: dict[str, CameraIntrinsics] = {
+    # Azure Kinect colour camera, 1920×1080: the default of the tool that produced ak-apple-rgbd
+    # (GRAP-UdL-AT/ak_sw_benchmarker, see ../shared/data/ak-apple-rgbd/README.md): fx = fy = 1040;
+    # cx, cy are not given there and are assumed at the centre.
+    "azure-kinect-1080p-nominal": CameraIntrinsics(
+        1040.0, 1040.0, 959.5, 539.5, 1920, 1080, name="azure-kinect-1080p-nominal"
+    ),
+    # The same tool's other setting for this camera (another sensor profile), all four given.
+    "azure-kinect-1080p-alt": CameraIntrinsics(
+        1144.361, 1147.337, 965.112, 583.268, 1920, 1080, name="azure-kinect-1080p-alt"
+    ),
+    # Intel RealSense D435 colour camera: datasheet FOV 69° (H) × 42° (V) (also quoted in seed 003).
+    # 1920×1080: fx = 960 / tan(34.5°) ≈ 1396.8 px (implied VFOV ≈ 42.2°).
+    "realsense-d435-color-1080p": _from_hfov(1920, 1080, 69.0, "realsense-d435-color-1080p"),
+    # 1280×720 (seed 003's acquisition resolution): fx = 640 / tan(34.5°) ≈ 931.2 px.
+    "realsense-d435-color-720p": _from_hfov(1280, 720, 69.0, "realsense-d435-color-720p"),
+    # D435 stereo depth: datasheet FOV 87° (H) × 58° (V), 1280×720 at most (seed 003):
+    # fx = 640 / tan(43.5°) ≈ 674.4 px (implied VFOV ≈ 56°, within the datasheet's tolerance).
+    "realsense-d435-depth-720p": _from_hfov(1280, 720, 87.0, "realsense-d435-depth-720p"),
+    # Intel RealSense F200 (seed 000) depth, 640×480: HFOV ≈ 73° (F200 datasheet, 73° × 59°):
+    # fx = 320 / tan(36.5°) ≈ 432.4 px (implied VFOV ≈ 58°).
+    "realsense-f200-depth-480p": _from_hfov(640, 480, 73.0, "realsense-f200-depth-480p"),
+    # Seed 002's parallel CCD stereo rig (MV-VD120SC, 1280×960, 6 mm lens, 200 mm baseline). The
+    # paper gives no pixel pitch; a 1/3" sensor 4.8 mm wide has 4.8 mm / 1280 = 3.75 µm pixels, so
+    # fx = fy = 6 mm / 0.00375 mm = 1600 px (HFOV ≈ 43.6°). Principal point assumed at the centre.
+    "ccd-stereo-1280x960-6mm": CameraIntrinsics(
+        1600.0, 1600.0, 639.5, 479.5, 1280, 960, name="ccd-stereo-1280x960-6mm"
+    ),
+}
+
+
+def preset_intrinsics(name: str) -> CameraIntrinsics:
+    """The nominal intrinsics called ``name`` in :data:`PRESET_INTRINSICS`.
+
+    Raises:
+        InputError: unknown name (the message lists the known ones).
+    """
+    try:
+        return PRESET_INTRINSICS[name]
+    except (KeyError, TypeError):
+        raise InputError("preset name", f"one of {sorted(PRESET_INTRINSICS)}", repr(name)) from None
+
+
+# =================================================================================================
+# public readers
+# =================================================================================================
+def read_intrinsics(
+    path: StrPath,
+    *,
+    camera: str | None = None,
+    resolution_wh: tuple[int, int] | None = None,
+) -> CameraIntrinsics:
+    """Read one camera's intrinsics from a pomona, OpenCV or ROS calibration file.
+
+    Args:
+        path: ``.yaml``, ``.yml``, ``.json`` or ``.xml`` file.
+        camera: which camera of a file that holds two: ``"left"`` or ``"right"`` for a stereo rig
+            (pomona ``stereo_rig``, or OpenCV ``M1/D1`` = left, ``M2/D2`` = right). For a
+            one-camera file, None or the camera's name as stored in the file.
+        resolution_wh: image size for OpenCV files that record none (``stereo_calib``'s
+            ``intrinsics.yml``); if the file records a size, it must agree.
+
+    Raises:
+        DataFileError: missing, malformed or unrecognised file, a file without intrinsics, or
+            invalid values (the message says which field).
+    """
+    p = as_path(path)
+    family, data = _load(p)
+    if family == "pomona":
+        schema, payload = _pomona_payload(p, data)
+        if schema == _SCHEMA_STEREO:
+            rig = _build(p, "stereo rig", lambda: StereoRig.from_dict(payload))
+            return rig.left if _side(p, camera) == "left" else rig.right
+        if schema != _SCHEMA_CAMERA:
+            raise DataFileError(p, f"holds a {schema}, not camera intrinsics")
+        intrinsics = _build(p, "camera intrinsics", lambda: CameraIntrinsics.from_dict(payload))
+    elif family == "ros":
+        intrinsics = _ros_intrinsics(p, data)
+    else:
+        if "M1" in data or "M2" in data:
+            index = "1" if _side(p, camera) == "left" else "2"
+            return _opencv_camera(p, data, index, resolution_wh)
+        intrinsics = _opencv_camera(p, data, "", resolution_wh)
+    if camera is not None and camera != intrinsics.name:
+        stored = f"named {intrinsics.name!r}" if intrinsics.name else "without a name"
+        raise DataFileError(p, f"holds one camera, {stored}; camera={camera!r} is not in it")
+    if resolution_wh is not None and family != "opencv":
+        _check_resolution(p, intrinsics, resolution_wh)
+    return intrinsics
+
+
+def read_stereo_rig(
+    path: StrPath,
+    *,
+    extrinsics_path: StrPath | None = None,
+    translation_scale: float = 1.0,
+    resolution_wh: tuple[int, int] | None = None,
+) -> StereoRig:
+    """Read a stereo rig from a pomona ``stereo_rig`` file or OpenCV ``stereo_calib`` output.
+
+    Args:
+        path: pomona stereo-rig file, or an OpenCV file with ``M1, D1, M2, D2`` (and ``R, T``).
+        extrinsics_path: OpenCV file holding ``R, T`` when they are not in ``path`` (the sample
+            writes ``intrinsics.yml`` and ``extrinsics.yml``).
+        translation_scale: metres per unit of the OpenCV ``T`` (1.0 = metres, 0.001 = mm); must be
+            1.0 for pomona files, which are in metres.
+        resolution_wh: image size when the OpenCV file records none (used for both cameras).
+
+    Returns:
+        The rig; ``right_from_left`` is OpenCV's ``R, T`` (a left-camera point → right frame).
+    """
+    p = as_path(path)
+    scale = _translation_scale(translation_scale)
+    family, data = _load(p)
+    if family == "pomona":
+        _pomona_only_metres(p, scale)
+        if extrinsics_path is not None:
+            raise InputError("extrinsics_path", "None for a pomona stereo_rig file", "a path")
+        schema, payload = _pomona_payload(p, data)
+        if schema != _SCHEMA_STEREO:
+            raise DataFileError(p, f"holds a {schema}, not a stereo rig")
+        return _build(p, "stereo rig", lambda: StereoRig.from_dict(payload))
+    if family == "ros":
+        raise DataFileError(
+            p,
+            "is a ROS camera_info file of one camera; read each camera with read_intrinsics and "
+            "build StereoRig(left, right, right_from_left) from them",
+        )
+    for key in ("M1", "D1", "M2", "D2"):
+        if key not in data:
+            raise DataFileError(
+                p, f"expected OpenCV stereo calibration fields M1, D1, M2, D2; {key} is missing"
+            )
+    left = _opencv_camera(p, data, "1", resolution_wh)
+    right = _opencv_camera(p, data, "2", resolution_wh)
+    source, extrinsics = p, data
+    if extrinsics_path is not None:
+        source = as_path(extrinsics_path)
+        family_e, extrinsics = _load(source)
+        if family_e != "opencv":
+            raise DataFileError(source, "expected an OpenCV FileStorage file with R and T")
+    if "R" not in extrinsics or "T" not in extrinsics:
+        hint = "" if extrinsics_path is not None else " (pass extrinsics_path= for extrinsics.yml)"
+        raise DataFileError(source, f"expected OpenCV stereo extrinsics R and T{hint}")
+    transform = _opencv_rt(source, extrinsics["R"], extrinsics["T"], scale, "right", "left")
+    name = extrinsics.get("rig_name", data.get("rig_name", ""))
+    return _build(p, "stereo rig", lambda: StereoRig(left, right, transform, str(name or "")))
+
+
+def read_transform(
+    path: StrPath,
+    *,
+    to_frame: str | None = None,
+    from_frame: str | None = None,
+    translation_scale: float = 1.0,
+) -> Transform:
+    """Read a rigid transform from a pomona ``transform`` / ``stereo_rig`` file or an OpenCV file.
+
+    Frames: a pomona file names its frames (a stereo rig gives ``right_from_left``), and so does an
+    OpenCV file written here (``to_frame``, ``from_frame``) or an OpenCV stereo file
+    (``right``/``left``). For such files ``to_frame``/``from_frame`` are checks: asking for the
+    opposite direction returns the inverse, asking for other frames raises. Other OpenCV files do
+    not name frames, and then both must be given.
+
+    Args:
+        path: calibration file.
+        to_frame, from_frame: the frames wanted (see above).
+        translation_scale: metres per unit of an OpenCV translation (1.0 = metres, 0.001 = mm);
+            must be 1.0 for pomona files.
+    """
+    p = as_path(path)
+    scale = _translation_scale(translation_scale)
+    family, data = _load(p)
+    if family == "ros":
+        raise DataFileError(p, "is a ROS camera_info file: it holds intrinsics, not a transform")
+    if family == "pomona":
+        _pomona_only_metres(p, scale)
+        schema, payload = _pomona_payload(p, data)
+        if schema == _SCHEMA_CAMERA:
+            raise DataFileError(p, "holds camera intrinsics, not a transform")
+        if schema == _SCHEMA_STEREO:
+            rig = _build(p, "stereo rig", lambda: StereoRig.from_dict(payload))
+            return _pick_direction(p, rig.right_from_left, to_frame, from_frame)
+        stored = _build(p, "transform", lambda: Transform.from_dict(payload))
+        return _pick_direction(p, stored, to_frame, from_frame)
+    file_to = data.get("to_frame")
+    file_from = data.get("from_frame")
+    if file_to is None and file_from is None and "M1" in data and "M2" in data:
+        file_to, file_from = "right", "left"
+    if isinstance(file_to, str) and isinstance(file_from, str) and file_to and file_from:
+        stored = _opencv_transform(p, data, scale, file_to, file_from)
+        return _pick_direction(p, stored, to_frame, from_frame)
+    if to_frame is None or from_frame is None:
+        raise DataFileError(
+            p,
+            "the OpenCV file does not name the frames of its transform; pass to_frame= and "
+            "from_frame= (the transform maps points from from_frame into to_frame)",
+        )
+    return _opencv_transform(p, data, scale, to_frame, from_frame)
+
+
+# =================================================================================================
+# public writers
+# =================================================================================================
+def write_intrinsics(
+    path: StrPath, intrinsics: CameraIntrinsics, *, fmt: CalibrationFormat = "pomona"
+) -> Path:
+    """Write camera intrinsics; :func:`read_intrinsics` reads the file back identically.
+
+    Args:
+        path: ``.yaml``/``.yml``/``.json`` (pomona), ``.yaml``/``.yml``/``.xml`` (opencv) or
+            ``.yaml``/``.yml`` (ros).
+        intrinsics: the camera.
+        fmt: ``"pomona"`` (default), ``"opencv"`` (``cv2.FileStorage``: ``camera_matrix``,
+            ``distortion_coefficients``, ``image_width``, ``image_height``) or ``"ros"``
+            (``camera_info`` YAML; 12- or 14-coefficient OpenCV models have no ROS name and are
+            refused).
+
+    Returns:
+        The path written (parent folders are created; the file is replaced atomically).
+    """
+    p = as_path(path)
+    _require_type("intrinsics", intrinsics, CameraIntrinsics)
+    suffix = _fmt_suffix(p, fmt, ("pomona", "opencv", "ros"))
+    if fmt == "pomona":
+        doc = {"schema": _SCHEMA_CAMERA, "schema_version": SCHEMA_VERSION, **intrinsics.to_dict()}
+        return write_text(p, _dump_pomona(doc, suffix))
+    if fmt == "ros":
+        return write_text(p, _dump_ros(intrinsics))
+    fields: list[tuple[str, object]] = [
+        ("image_width", intrinsics.width),
+        ("image_height", intrinsics.height),
+        ("camera_matrix", intrinsics.K),
+        ("distortion_coefficients", _opencv_d(intrinsics)),
+        ("fisheye_model", int(intrinsics.distortion_model == "fisheye")),
+        ("distortion_model", intrinsics.distortion_model),
+        ("camera_name", intrinsics.name),
+    ]
+    return write_text(p, _dump_filestorage(p, suffix, fields))
+
+
+def write_stereo_rig(
+    path: StrPath,
+    rig: StereoRig,
+    *,
+    fmt: Literal["pomona", "opencv"] = "pomona",
+    translation_scale: float = 1.0,
+) -> Path:
+    """Write a stereo rig; :func:`read_stereo_rig` reads it back identically.
+
+    ``fmt="opencv"`` writes one FileStorage file with ``M1, D1, M2, D2, R, T`` (the fields of
+    OpenCV's ``stereo_calib`` sample, intrinsics and extrinsics together) plus ``image_width``,
+    ``image_height`` (and ``image_width_2``, ``image_height_2`` when the right camera's size
+    differs). ``T`` is written in units of ``translation_scale`` metres (1.0: metres).
+    """
+    p = as_path(path)
+    _require_type("rig", rig, StereoRig)
+    scale = _translation_scale(translation_scale)
+    suffix = _fmt_suffix(p, fmt)
+    if fmt == "pomona":
+        _pomona_only_metres(p, scale)
+        doc = {"schema": _SCHEMA_STEREO, "schema_version": SCHEMA_VERSION, **rig.to_dict()}
+        return write_text(p, _dump_pomona(doc, suffix))
+    left, right, t = rig.left, rig.right, rig.right_from_left
+    fields: list[tuple[str, object]] = [
+        ("image_width", left.width),
+        ("image_height", left.height),
+    ]
+    if right.resolution_wh != left.resolution_wh:
+        fields += [("image_width_2", right.width), ("image_height_2", right.height)]
+    fields += [
+        ("M1", left.K),
+        ("D1", _opencv_d(left)),
+        ("M2", right.K),
+        ("D2", _opencv_d(right)),
+        ("R", np.array(t.rotation)),
+        ("T", (np.array(t.translation_m) / scale).reshape(3, 1)),
+        ("distortion_model_1", left.distortion_model),
+        ("distortion_model_2", right.distortion_model),
+        ("camera_name_1", left.name),
+        ("camera_name_2", right.name),
+        ("rig_name", rig.name),
+    ]
+    comment = f"T is in units of {scale:g} m (pomona translation_scale={scale:g})"
+    return write_text(p, _dump_filestorage(p, suffix, fields, comment=comment))
+
+
+def write_transform(
+    path: StrPath,
+    transform: Transform,
+    *,
+    fmt: Literal["pomona", "opencv"] = "pomona",
+    translation_scale: float = 1.0,
+) -> Path:
+    """Write a rigid transform; :func:`read_transform` reads it back identically.
+
+    ``fmt="opencv"`` writes ``R`` (3×3), ``T`` (3×1, in units of ``translation_scale`` metres) and
+    the frame names ``to_frame``, ``from_frame`` as FileStorage strings.
+    """
+    p = as_path(path)
+    _require_type("transform", transform, Transform)
+    scale = _translation_scale(translation_scale)
+    suffix = _fmt_suffix(p, fmt)
+    if fmt == "pomona":
+        _pomona_only_metres(p, scale)
+        doc = {"schema": _SCHEMA_TRANSFORM, "schema_version": SCHEMA_VERSION, **transform.to_dict()}
+        return write_text(p, _dump_pomona(doc, suffix))
+    fields: list[tuple[str, object]] = [
+        ("to_frame", transform.to_frame),
+        ("from_frame", transform.from_frame),
+        ("R", np.array(transform.rotation)),
+        ("T", (np.array(transform.translation_m) / scale).reshape(3, 1)),
+    ]
+    comment = f"{transform.name}: p_to = R p_from + T; T in units of {scale:g} m"
+    return write_text(p, _dump_filestorage(p, suffix, fields, comment=comment))
+
+
+# =================================================================================================
+# loading and format detection
+# =================================================================================================
+def _load(path: Path) -> tuple[str, dict[str, Any]]:
+    """(family, top-level fields) of a calibration file; family is pomona, opencv or ros."""
+    suffix = require_suffix(path, _SUFFIXES, "a calibration file")
+    text = read_text(path)
+    head = text.lstrip()
+    if suffix == ".xml" or head.startswith(("<?xml", "<opencv_storage")):
+        return "opencv", _parse_filestorage(path, text)
+    if head.startswith("%YAML:") or (suffix != ".json" and "opencv-matrix" in text):
+        if not head.startswith("%YAML"):
+            text = "%YAML:1.0\n" + text  # FileStorage needs the header to recognise YAML
+        return "opencv", _parse_filestorage(path, text)
+    data = _parse_json(path, text) if suffix == ".json" else _parse_yaml(path, text)
+    if not isinstance(data, dict):
+        raise DataFileError(
+            path, f"expected a mapping of fields at the top level, got a {type(data).__name__}"
+        )
+    if "schema" in data:
+        return "pomona", data
+    if suffix == ".json" and any(
+        isinstance(v, dict) and v.get("type_id") == "opencv-matrix" for v in data.values()
+    ):
+        return "opencv", _parse_filestorage(path, text)
+    if isinstance(data.get("camera_matrix"), dict):
+        return "ros", data
+    raise DataFileError(
+        path,
+        "not a recognised calibration file: expected a pomona file (a 'schema' field), a ROS "
+        "camera_info file (camera_matrix: {rows, cols, data}) or an OpenCV FileStorage file "
+        f"(first line %YAML:1.0); found top-level fields {sorted(map(str, data))[:12]}",
+    )
+
+
+def _parse_yaml(path: Path, text: str) -> Any:
+    try:
+        return yaml.safe_load(text)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = err.problem or err.context or "syntax error"
+        raise DataFileError(path, f"malformed YAML{where}: {problem}") from None
+    except yaml.YAMLError as err:
+        raise DataFileError(path, f"malformed YAML: {err}") from None
+
+
+def _parse_json(path: Path, text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise DataFileError(
+            path, f"malformed JSON at line {err.lineno}, column {err.colno}: {err.msg}"
+        ) from None
+
+
+def _parse_filestorage(path: Path, text: str) -> dict[str, Any]:
+    try:
+        storage = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+        if not storage.isOpened():
+            raise DataFileError(path, "cv2.FileStorage cannot open the file")
+        root = storage.root()
+        fields = {str(key): _node_value(root.getNode(key)) for key in root.keys()}  # noqa: SIM118 (FileNode)
+        storage.release()
+    except DataFileError:
+        raise
+    except Exception as err:  # cv2.error, or SystemError from the binding on a parse error
+        detail = _cv_message(err)
+        raise DataFileError(path, f"malformed OpenCV FileStorage file ({detail})") from None
+    return fields
+
+
+def _node_value(node: Any) -> Any:
+    if node.isNone():
+        return None
+    if node.isString():
+        return str(node.string())
+    if node.isInt():
+        return int(node.real())
+    if node.isReal():
+        return float(node.real())
+    if node.isSeq():
+        return [_node_value(node.at(i)) for i in range(node.size())]
+    if node.isMap():
+        keys = list(node.keys())
+        if "rows" in keys and "data" in keys:
+            matrix = node.mat()
+            if matrix is not None:
+                return np.asarray(matrix, dtype=np.float64)
+        return {str(key): _node_value(node.getNode(key)) for key in keys}
+    return None
+
+
+def _cv_message(err: BaseException) -> str:
+    cause = err.__cause__ or err.__context__
+    text = str(cause if cause is not None and isinstance(err, SystemError) else err)
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    message = lines[-1] if lines else type(err).__name__
+    return message.split("error: ", 1)[-1][:200]
+
+
+# =================================================================================================
+# pomona format
+# =================================================================================================
+def _pomona_payload(path: Path, data: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    schema = data.get("schema")
+    if schema not in _SCHEMAS:
+        raise DataFileError(path, f"unknown schema {schema!r}; expected one of {list(_SCHEMAS)}")
+    version = data.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise DataFileError(path, f"expected an integer schema_version, got {version!r}")
+    if version > SCHEMA_VERSION:
+        raise DataFileError(
+            path,
+            f"schema_version {version} is newer than this pomona reads ({SCHEMA_VERSION}); "
+            "update pomona",
+        )
+    if version < 1:
+        raise DataFileError(path, f"expected schema_version 1, got {version}")
+    payload = {k: v for k, v in data.items() if k not in ("schema", "schema_version")}
+    return str(schema), payload
+
+
+def _dump_pomona(doc: dict[str, Any], suffix: str) -> str:
+    if suffix == ".json":
+        return json.dumps(doc, indent=2) + "\n"
+    return str(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, allow_unicode=True))
+
+
+# =================================================================================================
+# ROS camera_info
+# =================================================================================================
+def _ros_intrinsics(path: Path, data: dict[str, Any]) -> CameraIntrinsics:
+    for key in ("image_width", "image_height", "camera_matrix"):
+        if key not in data:
+            raise DataFileError(path, f"ROS camera_info file without {key}")
+    k = _ros_matrix(path, data["camera_matrix"], "camera_matrix", (3, 3))
+    d_node = data.get("distortion_coefficients")
+    coeffs = (
+        _ros_matrix(path, d_node, "distortion_coefficients", None).ravel()
+        if d_node is not None
+        else np.zeros(0)
+    )
+    model = str(data.get("distortion_model") or "plumb_bob")
+    if not np.any(coeffs):
+        model, coeffs = "none", np.zeros(0)
+    return _build(
+        path,
+        "camera intrinsics",
+        lambda: CameraIntrinsics.from_K(
+            k,
+            width=data["image_width"],
+            height=data["image_height"],
+            distortion_model=model,
+            distortion_coeffs=coeffs,
+            name=str(data.get("camera_name") or ""),
+        ),
+    )
+
+
+def _ros_matrix(
+    path: Path, node: object, key: str, shape: tuple[int, int] | None
+) -> NDArray[np.float64]:
+    if not isinstance(node, dict) or "data" not in node:
+        raise DataFileError(path, f"expected {key}: {{rows, cols, data}}, got {node!r:.80}")
+    try:
+        values = np.asarray(node["data"] if node["data"] is not None else [], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataFileError(path, f"{key}.data: expected a list of numbers") from None
+    rows, cols = node.get("rows"), node.get("cols")
+    if shape is not None:
+        if values.size != shape[0] * shape[1] or (rows, cols) not in ((None, None), shape):
+            raise DataFileError(
+                path,
+                f"{key}: expected a {shape[0]}x{shape[1]} matrix, got rows={rows}, cols={cols} "
+                f"and {values.size} values",
+            )
+        return values.reshape(shape)
+    if isinstance(rows, int) and isinstance(cols, int) and rows * cols != values.size:
+        raise DataFileError(
+            path, f"{key}: rows={rows}, cols={cols} do not match its {values.size} values"
+        )
+    return values
+
+
+def _dump_ros(intrinsics: CameraIntrinsics) -> str:
+    n = len(intrinsics.distortion_coeffs)
+    if intrinsics.distortion_model == "fisheye":
+        model = "equidistant"
+    elif n <= 5:
+        model = "plumb_bob"
+    elif n == 8:
+        model = "rational_polynomial"
+    else:
+        raise InputError(
+            "intrinsics.distortion_coeffs",
+            "at most 8 OpenCV coefficients for a ROS camera_info file",
+            f"{n} coefficients",
+        )
+    coeffs = list(intrinsics.distortion_coeffs) or [0.0] * 5
+    k = [float(v) for v in intrinsics.K.ravel()]
+    p = [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0]
+    doc: dict[str, Any] = {
+        "image_width": intrinsics.width,
+        "image_height": intrinsics.height,
+        "camera_name": intrinsics.name,
+        "camera_matrix": {"rows": 3, "cols": 3, "data": k},
+        "distortion_model": model,
+        "distortion_coefficients": {"rows": 1, "cols": len(coeffs), "data": coeffs},
+        "rectification_matrix": {"rows": 3, "cols": 3, "data": np.eye(3).ravel().tolist()},
+        "projection_matrix": {"rows": 3, "cols": 4, "data": p},
+    }
+    return str(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, allow_unicode=True))
+
+
+# =================================================================================================
+# OpenCV FileStorage
+# =================================================================================================
+def _opencv_camera(
+    path: Path, data: dict[str, Any], index: str, resolution_wh: tuple[int, int] | None
+) -> CameraIntrinsics:
+    """The camera ``index`` ("" for a one-camera file, "1"/"2" for a stereo file)."""
+    if index:
+        k_keys: tuple[str, ...] = (f"M{index}",)
+        d_keys: tuple[str, ...] = (f"D{index}",)
+    else:
+        k_keys, d_keys = _OPENCV_K, _OPENCV_D
+    k_key = next((key for key in k_keys if key in data), None)
+    if k_key is None:
+        raise DataFileError(path, f"no camera matrix: expected a field {' or '.join(k_keys)}")
+    k = _matrix(path, data[k_key], k_key, (3, 3))
+    d_key = next((key for key in d_keys if key in data), None)
+    coeffs = np.zeros(0) if d_key is None else _matrix(path, data[d_key], d_key, None).ravel()
+    model_key = f"distortion_model_{index}" if index else "distortion_model"
+    model = data.get(model_key)
+    if not isinstance(model, str) or not model:
+        fisheye = data.get("fisheye_model")
+        model = "fisheye" if isinstance(fisheye, int | float) and fisheye else "opencv"
+        if not np.any(coeffs):
+            model, coeffs = "none", np.zeros(0)
+    width, height = _opencv_size(path, data, index, resolution_wh)
+    name_key = f"camera_name_{index}" if index else "camera_name"
+    name = data.get(name_key)
+    return _build(
+        path,
+        "camera intrinsics",
+        lambda: CameraIntrinsics.from_K(
+            k,
+            width=width,
+            height=height,
+            distortion_model=model,
+            distortion_coeffs=coeffs,
+            name=name if isinstance(name, str) else "",
+        ),
+    )
+
+
+def _opencv_size(
+    path: Path, data: dict[str, Any], index: str, resolution_wh: tuple[int, int] | None
+) -> tuple[int, int]:
+    size: tuple[Any, Any] | None = None
+    if index == "2" and "image_width_2" in data and "image_height_2" in data:
+        size = (data["image_width_2"], data["image_height_2"])
+    elif "image_width" in data and "image_height" in data:
+        size = (data["image_width"], data["image_height"])
+    else:
+        for key in ("image_size", "imageSize"):
+            value = data.get(key)
+            if isinstance(value, list | np.ndarray) and len(np.ravel(value)) == 2:
+                first, second = np.ravel(value).tolist()
+                size = (first, second)
+    if size is None:
+        if resolution_wh is None:
+            raise DataFileError(
+                path,
+                "no image size (image_width, image_height); pass resolution_wh=(width, height)",
+            )
+        return _resolution(resolution_wh)
+    try:
+        width, height = (int(v) for v in size)
+        if width != float(size[0]) or height != float(size[1]):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise DataFileError(path, f"image size: expected two integers, got {size!r}") from None
+    if resolution_wh is not None and _resolution(resolution_wh) != (width, height):
+        raise DataFileError(
+            path,
+            f"records an image size of {width}x{height}, but resolution_wh={resolution_wh} was "
+            "passed",
+        )
+    return width, height
+
+
+def _opencv_transform(
+    path: Path, data: dict[str, Any], scale: float, to_frame: str, from_frame: str
+) -> Transform:
+    for key in _OPENCV_4X4:
+        value = data.get(key)
+        if isinstance(value, np.ndarray) and value.shape == (4, 4):
+            rotation = _rotation(path, value[:3, :3], key)
+            translation = value[:3, 3] * scale
+            if not np.allclose(value[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+                raise DataFileError(path, f"{key}: expected a last row (0, 0, 0, 1)")
+            return _build(
+                path,
+                "transform",
+                lambda: Transform(rotation, translation, to_frame, from_frame),  # noqa: B023
+            )
+    for r_key, t_key in _OPENCV_RT:
+        if r_key in data and t_key in data:
+            return _opencv_rt(path, data[r_key], data[t_key], scale, to_frame, from_frame)
+    raise DataFileError(
+        path,
+        "no transform: expected R and T (or rvec and tvec), or a 4x4 matrix named "
+        f"{', '.join(_OPENCV_4X4)}; found fields {sorted(data)[:12]}",
+    )
+
+
+def _opencv_rt(
+    path: Path, r_value: object, t_value: object, scale: float, to_frame: str, from_frame: str
+) -> Transform:
+    r = _matrix(path, r_value, "R", None)
+    if r.size == 3:
+        rotation_matrix, _ = cv2.Rodrigues(r.reshape(3, 1))
+        r = np.asarray(rotation_matrix, dtype=np.float64)
+    elif r.shape != (3, 3):
+        raise DataFileError(path, f"R: expected a 3x3 matrix or a 3x1 vector, got {r.shape}")
+    t = _matrix(path, t_value, "T", None)
+    if t.size != 3:
+        raise DataFileError(path, f"T: expected 3 values, got shape {t.shape}")
+    rotation = _rotation(path, r, "R")
+    translation = t.ravel() * scale
+    return _build(path, "transform", lambda: Transform(rotation, translation, to_frame, from_frame))
+
+
+def _rotation(path: Path, r: NDArray[np.float64], key: str) -> NDArray[np.float64]:
+    """``r`` if it is a rotation to 1e-6; the nearest rotation (SVD) if it is one to 1e-4,
+    which covers matrices printed with few digits; otherwise an error."""
+    error = float(np.abs(r @ r.T - np.eye(3)).max()) if np.all(np.isfinite(r)) else math.inf
+    if error <= 1e-6:
+        return r
+    if error <= _ROTATION_REPAIR_TOL and np.linalg.det(r) > 0:
+        u, _, vt = np.linalg.svd(r)
+        return np.asarray(u @ vt, dtype=np.float64)
+    raise DataFileError(path, f"{key}: not a rotation matrix (max |R Rᵀ − I| = {error:.3g})")
+
+
+def _matrix(
+    path: Path, value: object, key: str, shape: tuple[int, int] | None
+) -> NDArray[np.float64]:
+    if isinstance(value, list):
+        try:
+            value = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise DataFileError(path, f"{key}: expected a matrix of numbers") from None
+    if not isinstance(value, np.ndarray):
+        raise DataFileError(path, f"{key}: expected an opencv-matrix, got {value!r:.60}")
+    matrix = np.asarray(value, dtype=np.float64)
+    if shape is not None and matrix.shape != shape:
+        raise DataFileError(
+            path, f"{key}: expected a {shape[0]}x{shape[1]} matrix, got shape {matrix.shape}"
+        )
+    return matrix
+
+
+def _opencv_d(intrinsics: CameraIntrinsics) -> NDArray[np.float64]:
+    coeffs = intrinsics.dist_coeffs
+    if coeffs.size == 0:
+        coeffs = np.zeros(5)
+    return coeffs.reshape(1, -1)
+
+
+def _dump_filestorage(
+    path: Path, suffix: str, fields: list[tuple[str, object]], *, comment: str = ""
+) -> str:
+    storage = cv2.FileStorage(
+        ".xml" if suffix == ".xml" else ".yaml",
+        cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY,
+    )
+    if comment:
+        storage.writeComment(comment)
+    for key, value in fields:
+        if isinstance(value, np.ndarray):
+            storage.write(key, np.ascontiguousarray(value, dtype=np.float64))
+        elif isinstance(value, bool | int):
+            storage.write(key, int(value))
+        else:
+            storage.write(key, str(value))
+    return str(storage.releaseAndGetString())
+
+
+# =================================================================================================
+# small helpers
+# =================================================================================================
+def _build(path: Path, what: str, make: Callable[[], _T]) -> _T:
+    """``make()``, with an InputError from the core types turned into a DataFileError."""
+    try:
+        return make()
+    except InputError as err:
+        raise DataFileError(path, f"invalid {what}: {err}") from None
+
+
+def _pick_direction(
+    path: Path, stored: Transform, to_frame: str | None, from_frame: str | None
+) -> Transform:
+    if to_frame in (None, stored.to_frame) and from_frame in (None, stored.from_frame):
+        return stored
+    if to_frame in (None, stored.from_frame) and from_frame in (None, stored.to_frame):
+        return stored.inverse()
+    asked = f"{to_frame or '?'}_from_{from_frame or '?'}"
+    raise DataFileError(path, f"holds {stored.name}, which cannot give {asked}")
+
+
+def _side(path: Path, camera: str | None) -> str:
+    if camera not in ("left", "right"):
+        raise DataFileError(
+            path, f"holds a stereo pair; pass camera='left' or camera='right' (got {camera!r})"
+        )
+    return camera
+
+
+def _check_resolution(
+    path: Path, intrinsics: CameraIntrinsics, resolution_wh: tuple[int, int]
+) -> None:
+    if _resolution(resolution_wh) != intrinsics.resolution_wh:
+        raise DataFileError(
+            path,
+            f"records an image size of {intrinsics.width}x{intrinsics.height}, but "
+            f"resolution_wh={resolution_wh} was passed",
+        )
+
+
+def _resolution(value: object) -> tuple[int, int]:
+    if (
+        isinstance(value, tuple | list)
+        and len(value) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)
+    ):
+        return (int(value[0]), int(value[1]))
+    raise InputError("resolution_wh", "(width, height) as two positive integers", repr(value))
+
+
+def _translation_scale(value: object) -> float:
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        number = math.nan
+    if isinstance(value, bool) or not math.isfinite(number) or number <= 0:
+        raise InputError(
+            "translation_scale", "metres per unit of T, a finite number > 0", repr(value)
+        )
+    return number
+
+
+def _pomona_only_metres(path: Path, scale: float) -> None:
+    if scale != 1.0:
+        raise InputError(
+            "translation_scale",
+            f"1.0 for the pomona file {path.name} (its translations are in metres)",
+            repr(scale),
+        )
+
+
+def _fmt_suffix(path: Path, fmt: str, allowed: tuple[str, ...] = ("pomona", "opencv")) -> str:
+    if fmt not in allowed:
+        raise InputError("fmt", f"one of {list(allowed)}", repr(fmt))
+    return require_suffix(path, _FMT_SUFFIXES[fmt], f"a {fmt} calibration file")
+
+
+def _require_type(name: str, value: object, kind: type) -> None:
+    if not isinstance(value, kind):
+        raise InputError(name, kind.__name__, type(value).__name__)
