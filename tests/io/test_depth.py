@@ -20,6 +20,7 @@ from pomona.io.depth import (
     read_ir,
     read_mat,
     write_depth,
+    write_ir,
 )
 
 SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -309,7 +310,7 @@ def test_ir_png_16_and_8_bit(tmp_path: Path) -> None:
     ir8 = np.arange(42, dtype=np.uint8).reshape(6, 7)
     assert cv2.imwrite(str(tmp_path / "ir8.png"), ir8)
     back = read_ir(tmp_path / "ir8.png")
-    assert back.dtype == np.uint16
+    assert back.dtype == np.uint8
     np.testing.assert_array_equal(back, ir8)
 
 
@@ -321,9 +322,36 @@ def test_ir_float_and_refusals(tmp_path: Path) -> None:
     assert cv2.imwrite(str(tmp_path / "colour.png"), np.zeros((3, 3, 3), np.uint8))
     with pytest.raises(DataFileError, match=r"colour\.png.*single-channel"):
         read_ir(tmp_path / "colour.png")
+    np.save(tmp_path / "wide.npy", np.full((3, 3), 70, np.int32))
+    wide = read_ir(tmp_path / "wide.npy")
+    assert wide.dtype == np.uint16
+    assert int(wide[0, 0]) == 70
     np.save(tmp_path / "neg.npy", np.full((3, 3), -1, np.int32))
     with pytest.raises(DataFileError, match=r"neg\.npy.*0\.\.65535"):
         read_ir(tmp_path / "neg.npy")
+
+
+def test_write_ir_round_trip_keeps_dtype(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    cases = {
+        "ir8.png": rng.integers(0, 256, (6, 7)).astype(np.uint8),
+        "ir16.png": rng.integers(0, 65536, (6, 7)).astype(np.uint16),
+        "ir16.npy": rng.integers(0, 65536, (6, 7)).astype(np.uint16),
+        "amp.npy": rng.uniform(0.0, 2.0, (6, 7)).astype(np.float32),
+    }
+    for name, ir in cases.items():
+        path = write_ir(tmp_path / "nested" / name, ir)
+        assert path == tmp_path / "nested" / name
+        back = read_ir(path)
+        assert back.dtype == ir.dtype, name
+        np.testing.assert_array_equal(back, ir)
+    with pytest.raises(DataFileError, match=r"float\.png.*\.npy"):
+        write_ir(tmp_path / "float.png", cases["amp.npy"])
+    assert not (tmp_path / "float.png").exists()
+    with pytest.raises(DataFileError, match=r"ir\.jpg.*unsupported file type"):
+        write_ir(tmp_path / "ir.jpg", cases["ir8.png"])
+    with pytest.raises(InputError, match="ir"):
+        write_ir(tmp_path / "colour.npy", np.zeros((3, 3, 3), np.uint8))
 
 
 # -- real data ------------------------------------------------------------------------------------

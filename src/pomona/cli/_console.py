@@ -49,9 +49,11 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
 
 
-def table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> Table:
-    """A rich table with right-aligned numeric cells formatted to 4 significant digits."""
-    t = Table(title=title, title_justify="left")
+def table(
+    title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]], *, show_header: bool = True
+) -> Table:
+    """A rich table; floats are shown to 4 significant digits, None as a dash."""
+    t = Table(title=title, title_justify="left", show_header=show_header)
     for c in columns:
         t.add_column(escape(c))
     for row in rows:
@@ -61,12 +63,14 @@ def table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> 
 
 def kv_table(title: str, data: Mapping[str, Any]) -> Table:
     """A two-column key/value table."""
-    return table(title, ("", ""), ((k, v) for k, v in data.items()))
+    return table(title, ("", ""), ((k, v) for k, v in data.items()), show_header=False)
 
 
 def _fmt(value: Any) -> str:
     if value is None:
         return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
     if isinstance(value, float):
         return f"{value:.4g}"
     if isinstance(value, list | tuple):

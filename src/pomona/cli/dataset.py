@@ -1,1 +1,104 @@
-"""``pomona dataset show|convert``: placeholder until the dataset module lands."""
+"""``pomona dataset show|convert``: inspect a dataset, convert between formats."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from pomona.cli._console import err, kv_table, out, print_json, table
+from pomona.cli.app import dataset_app
+
+FORMAT_HELP = "Dataset format (detected when omitted): yolo, coco, pomona, voc, ak-apple-rgbd."
+
+
+def _class_names(value: str | None) -> dict[str, Any]:
+    return {} if not value else {"class_names": [c.strip() for c in value.split(",") if c.strip()]}
+
+
+@dataset_app.command("show")
+def show(
+    path: Path = typer.Argument(..., help="Dataset folder or annotation file."),
+    format_: str | None = typer.Option(None, "--format", "-f", help=FORMAT_HELP),
+    split: str | None = typer.Option(None, help="Only this split (e.g. train, valid)."),
+    class_names: str | None = typer.Option(
+        None, "--class-names", help="Comma-separated class names for formats that lack them (YOLO)."
+    ),
+    frames: int = typer.Option(0, min=0, help="Also list the first N frames with their objects."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Summarise a dataset: format, frames, objects per class, channels, image sizes."""
+    from pomona.io.datasets import open_dataset
+
+    dataset = open_dataset(path, format=format_, split=split, **_class_names(class_names))
+    summary = dataset.describe()
+    listing = []
+    for i in range(min(frames, len(dataset))):
+        truth = dataset.truth(i, masks=False)
+        h, w = dataset.image_size_hw(i)
+        listing.append(
+            {
+                "frame_id": dataset.frame_ids[i],
+                "size_wh": f"{w}x{h}",
+                "objects": len(truth),
+                "channels": sorted(dataset.channels(i)),
+                "data_columns": sorted(truth.data),
+            }
+        )
+    if json_:
+        print_json({**summary, "frames_listed": listing} if listing else summary)
+        return
+    scalars = {
+        k: v for k, v in summary.items() if not isinstance(v, dict | list) or k == "class_names"
+    }
+    out.print(kv_table(f"dataset {path}", scalars))
+    for key in ("objects_per_class", "channels", "image_sizes", "data_columns"):
+        if summary.get(key):
+            out.print(kv_table(key.replace("_", " "), summary[key]))
+    if listing:
+        columns = list(listing[0])
+        out.print(table("frames", columns, ([row[c] for c in columns] for row in listing)))
+
+
+@dataset_app.command("convert")
+def convert(
+    src: Path = typer.Argument(..., help="Source dataset folder or annotation file."),
+    dst: Path = typer.Argument(
+        ..., help="Output folder (created; must be empty unless --overwrite)."
+    ),
+    to: str = typer.Option(..., "--to", "-t", help="Output format: yolo, coco, voc or pomona."),
+    from_: str | None = typer.Option(None, "--from", help=FORMAT_HELP),
+    split: str | None = typer.Option(None, help="Convert only this split."),
+    class_names: str | None = typer.Option(
+        None, "--class-names", help="Comma-separated class names for the source (YOLO)."
+    ),
+    task: str | None = typer.Option(None, help="YOLO output: detect, segment or obb."),
+    overwrite: bool = typer.Option(False, help="Write into a non-empty output folder."),
+    json_: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+) -> None:
+    """Convert a dataset (YOLO ↔ COCO ↔ VOC ↔ pomona); images are copied, not re-encoded."""
+    from pomona.io.datasets import convert_dataset
+
+    options: dict[str, Any] = {"overwrite": overwrite}
+    if task is not None:
+        options["task"] = task
+    with err.status(f"converting {src} → {dst} ({to})"):
+        summary = convert_dataset(
+            src,
+            dst,
+            to=to,
+            src_format=from_,
+            split=split,
+            read_options=_class_names(class_names),
+            **options,
+        )
+    if json_:
+        print_json(summary)
+        return
+    out.print(
+        kv_table(
+            "converted",
+            {k: v for k, v in summary.items() if not isinstance(v, dict) and k != "files"},
+        )
+    )

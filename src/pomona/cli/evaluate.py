@@ -1,1 +1,63 @@
-"""``pomona eval …``: placeholder."""
+"""``pomona eval …``: compare outputs with ground truth. Later stages add their own commands
+(``eval sizing``, ``eval stereo`` …) here, each with a table and ``--json``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from pomona.cli._console import kv_table, out, print_json, print_warning
+from pomona.cli.app import eval_app
+
+
+@eval_app.command("detection")
+def detection(
+    truth: Path = typer.Argument(..., help="Labelled dataset (any format pomona reads)."),
+    predictions: Path = typer.Argument(
+        ..., help="Predicted boxes as a dataset (COCO with scores, YOLO …)."
+    ),
+    iou: float = typer.Option(0.5, min=0.0, max=1.0, help="IoU needed for a match."),
+    score_threshold: float | None = typer.Option(
+        None, help="Count TP/FP/FN only for predictions with at least this score (AP uses all)."
+    ),
+    truth_format: str | None = typer.Option(None, help="Format of TRUTH (detected when omitted)."),
+    pred_format: str | None = typer.Option(
+        None, help="Format of PREDICTIONS (detected when omitted)."
+    ),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Detection precision, recall, F1 and AP@IoU of predicted boxes against ground truth.
+
+    Frames are paired by frame id; a truth frame with no prediction frame counts as no
+    predictions. Matching is class-agnostic and greedy by score (pomona.evaluate).
+    """
+    from pomona.evaluate import summarize_detections
+    from pomona.io.datasets import open_dataset
+
+    truth_ds = open_dataset(truth, format=truth_format)
+    pred_ds = open_dataset(predictions, format=pred_format)
+    pred_index = {fid: i for i, fid in enumerate(pred_ds.frame_ids)}
+    missing = [fid for fid in truth_ds.frame_ids if fid not in pred_index]
+    extra = set(pred_ds.frame_ids) - set(truth_ds.frame_ids)
+    truths, preds = [], []
+    for i, fid in enumerate(truth_ds.frame_ids):
+        truths.append(truth_ds.truth(i, masks=False).xyxy_px)
+        if fid in pred_index:
+            p = pred_ds.truth(pred_index[fid], masks=False)
+            preds.append((p.xyxy_px, p.scores))
+        else:
+            preds.append((truths[-1][:0], truths[-1][:0, 0]))
+    summary = summarize_detections(
+        preds, truths, iou_threshold=iou, score_threshold=score_threshold
+    ).to_dict()
+    summary["frames_without_predictions"] = len(missing)
+    summary["prediction_frames_not_in_truth"] = len(extra)
+    if json_:
+        print_json(summary)
+        return
+    if missing:
+        print_warning(f"{len(missing)} truth frames have no prediction frame (e.g. {missing[0]})")
+    if extra:
+        print_warning(f"{len(extra)} prediction frames are not in the truth dataset (ignored)")
+    out.print(kv_table(f"detection @ IoU {iou:g}", summary))

@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 from pomona.errors import DataFileError
 
 __all__ = [
+    "COLOR_IMAGE_SUFFIXES",
+    "PNG_SIGNATURE",
     "StrPath",
     "as_path",
     "decode_image",
@@ -31,6 +33,7 @@ __all__ = [
     "encode_image",
     "load_npy",
     "npy_bytes",
+    "png_ihdr",
     "read_bytes",
     "read_text",
     "require_suffix",
@@ -42,8 +45,15 @@ __all__ = [
 StrPath = str | os.PathLike[str]
 """A file path: ``str`` or any ``os.PathLike[str]`` such as :class:`pathlib.Path`."""
 
+COLOR_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+"""Suffixes (lower case) of the colour images :func:`pomona.io.images.read_color` reads, and so of
+the image files the dataset readers list."""
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+"""The first eight bytes of every PNG file."""
+
 _MAGIC: tuple[tuple[bytes, int, str], ...] = (
-    (b"\x89PNG\r\n\x1a\n", 0, "a PNG image"),
+    (PNG_SIGNATURE, 0, "a PNG image"),
     (b"\xff\xd8\xff", 0, "a JPEG image"),
     (b"II*\x00", 0, "a TIFF image"),
     (b"MM\x00*", 0, "a TIFF image"),
@@ -73,34 +83,43 @@ def require_suffix(path: Path, allowed: tuple[str, ...], what: str) -> str:
     return suffix
 
 
-def read_bytes(path: StrPath) -> bytes:
-    """The contents of an existing, non-empty regular file."""
+def read_bytes(path: StrPath, *, what: str = "file", allow_empty: bool = False) -> bytes:
+    """The contents of an existing regular file, non-empty unless ``allow_empty``.
+
+    ``what`` names the file in the error messages (``"file not found"``, ``"YOLO label file not
+    found"``).
+    """
     p = as_path(path)
     if not p.exists():
-        raise DataFileError(p, "file not found")
+        raise DataFileError(p, f"{what} not found")
     if p.is_dir():
-        raise DataFileError(p, "is a directory, expected a file")
+        raise DataFileError(p, f"is a directory, expected a {what}")
     try:
         data = p.read_bytes()
     except OSError as err:
-        raise DataFileError(p, f"cannot read the file: {err.strerror or err}") from None
-    if not data:
-        raise DataFileError(p, "the file is empty")
+        raise DataFileError(p, f"cannot read the {what}: {err.strerror or err}") from None
+    if not data and not allow_empty:
+        raise DataFileError(p, f"the {what} is empty")
     return data
 
 
-def read_text(path: StrPath) -> str:
-    """The contents of an existing, non-empty UTF-8 text file (a BOM is dropped)."""
+def read_text(path: StrPath, *, what: str = "file", allow_empty: bool = False) -> str:
+    """The contents of an existing UTF-8 text file (a BOM is dropped).
+
+    A file that is empty or holds only white space is refused unless ``allow_empty``; ``what``
+    names the file in the error messages, as for :func:`read_bytes`.
+    """
     p = as_path(path)
-    data = read_bytes(p)
+    data = read_bytes(p, what=what, allow_empty=allow_empty)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
+        which = "" if what == "file" else f" ({what})"
         raise DataFileError(
-            p, f"expected a UTF-8 text file, got binary data ({sniff_kind(data)})"
+            p, f"expected a UTF-8 text file{which}, got binary data ({sniff_kind(data)})"
         ) from None
-    if not text.strip():
-        raise DataFileError(p, "the file contains only white space")
+    if not text.strip() and not allow_empty:
+        raise DataFileError(p, f"the {what} contains only white space")
     return text
 
 
@@ -148,6 +167,18 @@ def sniff_kind(data: bytes) -> str:
         first = text.strip().splitlines()[0][:40] if text.strip() else ""
         return f"a text file starting {first!r}"
     return "unrecognised binary data"
+
+
+def png_ihdr(head: bytes) -> bytes | None:
+    """The data of the IHDR chunk (width and height as big-endian uint32, then bit depth, colour
+    type ...) in ``head``, the first bytes of a file, or None when they are not those of a PNG.
+
+    IHDR is always a PNG's first chunk: signature (8 bytes), length (4), ``b"IHDR"`` (4), data
+    (13). Fewer than 29 bytes of ``head`` give that much less of the data.
+    """
+    if head[:8] == PNG_SIGNATURE and head[12:16] == b"IHDR":
+        return head[16:29]
+    return None
 
 
 def describe_image(image: NDArray[Any]) -> str:

@@ -340,8 +340,7 @@ def write_intrinsics(
     _require_type("intrinsics", intrinsics, CameraIntrinsics)
     suffix = _fmt_suffix(p, fmt, ("pomona", "opencv", "ros"))
     if fmt == "pomona":
-        doc = {"schema": _SCHEMA_CAMERA, "schema_version": SCHEMA_VERSION, **intrinsics.to_dict()}
-        return write_text(p, _dump_pomona(doc, suffix))
+        return write_text(p, _dump_pomona(_SCHEMA_CAMERA, intrinsics.to_dict(), suffix))
     if fmt == "ros":
         return write_text(p, _dump_ros(intrinsics))
     fields: list[tuple[str, object]] = [
@@ -376,8 +375,7 @@ def write_stereo_rig(
     suffix = _fmt_suffix(p, fmt)
     if fmt == "pomona":
         _pomona_only_metres(p, scale)
-        doc = {"schema": _SCHEMA_STEREO, "schema_version": SCHEMA_VERSION, **rig.to_dict()}
-        return write_text(p, _dump_pomona(doc, suffix))
+        return write_text(p, _dump_pomona(_SCHEMA_STEREO, rig.to_dict(), suffix))
     left, right, t = rig.left, rig.right, rig.right_from_left
     fields: list[tuple[str, object]] = [
         ("image_width", left.width),
@@ -390,8 +388,7 @@ def write_stereo_rig(
         ("D1", _opencv_d(left)),
         ("M2", right.K),
         ("D2", _opencv_d(right)),
-        ("R", np.array(t.rotation)),
-        ("T", (np.array(t.translation_m) / scale).reshape(3, 1)),
+        *_opencv_rt_fields(t, scale),
         ("distortion_model_1", left.distortion_model),
         ("distortion_model_2", right.distortion_model),
         ("camera_name_1", left.name),
@@ -420,13 +417,11 @@ def write_transform(
     suffix = _fmt_suffix(p, fmt)
     if fmt == "pomona":
         _pomona_only_metres(p, scale)
-        doc = {"schema": _SCHEMA_TRANSFORM, "schema_version": SCHEMA_VERSION, **transform.to_dict()}
-        return write_text(p, _dump_pomona(doc, suffix))
+        return write_text(p, _dump_pomona(_SCHEMA_TRANSFORM, transform.to_dict(), suffix))
     fields: list[tuple[str, object]] = [
         ("to_frame", transform.to_frame),
         ("from_frame", transform.from_frame),
-        ("R", np.array(transform.rotation)),
-        ("T", (np.array(transform.translation_m) / scale).reshape(3, 1)),
+        *_opencv_rt_fields(transform, scale),
     ]
     comment = f"{transform.name}: p_to = R p_from + T; T in units of {scale:g} m"
     return write_text(p, _dump_filestorage(p, suffix, fields, comment=comment))
@@ -555,7 +550,8 @@ def _pomona_payload(path: Path, data: dict[str, Any]) -> tuple[str, dict[str, An
     return str(schema), payload
 
 
-def _dump_pomona(doc: dict[str, Any], suffix: str) -> str:
+def _dump_pomona(schema: str, payload: dict[str, Any], suffix: str) -> str:
+    doc = {"schema": schema, "schema_version": SCHEMA_VERSION, **payload}
     if suffix == ".json":
         return json.dumps(doc, indent=2) + "\n"
     return str(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, allow_unicode=True))
@@ -802,6 +798,14 @@ def _opencv_d(intrinsics: CameraIntrinsics) -> NDArray[np.float64]:
     if coeffs.size == 0:
         coeffs = np.zeros(5)
     return coeffs.reshape(1, -1)
+
+
+def _opencv_rt_fields(transform: Transform, scale: float) -> list[tuple[str, object]]:
+    """OpenCV's ``R`` (3×3) and ``T`` (3×1, in units of ``scale`` metres) of a transform."""
+    return [
+        ("R", np.array(transform.rotation)),
+        ("T", (np.array(transform.translation_m) / scale).reshape(3, 1)),
+    ]
 
 
 def _dump_filestorage(

@@ -60,6 +60,7 @@ __all__ = [
     "read_ir",
     "read_mat",
     "write_depth",
+    "write_ir",
 ]
 
 DEPTH_VARIABLE_NAMES: tuple[str, ...] = ("transformed_depth", "depth", "depth_mm", "depth_m")
@@ -71,6 +72,7 @@ IR_VARIABLE_NAMES: tuple[str, ...] = ("transformed_ir", "ir", "infrared")
 _DEPTH_READ = (".png", ".npy", ".mat", ".tif", ".tiff")
 _DEPTH_WRITE = (".png", ".npy", ".tif", ".tiff")
 _IR_READ = (".png", ".npy", ".mat", ".tif", ".tiff")
+_IR_WRITE = (".png", ".npy")
 _UINT16_MAX = 65535
 _LOOKS_LIKE_MM = 100.0
 _PNG_DEPTH = "a 16-bit single-channel PNG of depth in mm"
@@ -215,12 +217,16 @@ def write_depth(path: StrPath, depth_m: ArrayLike) -> Path:
 # -- IR images ------------------------------------------------------------------------------------
 def read_ir(
     path: StrPath, *, variable: str | None = None
-) -> NDArray[np.uint16] | NDArray[np.float32]:
-    """Read an active-IR (or amplitude) image as (H, W) ``uint16`` or, for float data, ``float32``.
+) -> NDArray[np.uint8] | NDArray[np.uint16] | NDArray[np.float32]:
+    """Read an active-IR (or amplitude) image as an (H, W) array, keeping its stored integer type.
 
-    Accepted files: 8- or 16-bit single-channel PNG or TIFF (8-bit values are widened unchanged),
-    ``.npy``, and ``.mat`` (``variable``, or the only image-shaped numeric variable, or the first of
-    :data:`IR_VARIABLE_NAMES` present; ak-apple-rgbd: ``transformed_ir``). Values are not scaled.
+    ``uint8`` stays ``uint8`` and ``uint16`` stays ``uint16``; other integer types (values within
+    0..65535) become ``uint16``, and float data ``float32``: the IR types
+    :class:`~pomona.core.RGBDFrame` accepts. Values are not scaled.
+
+    Accepted files: 8- or 16-bit single-channel PNG or TIFF, ``.npy``, and ``.mat`` (``variable``,
+    or the only image-shaped numeric variable, or the first of :data:`IR_VARIABLE_NAMES` present;
+    ak-apple-rgbd: ``transformed_ir``).
 
     Raises:
         DataFileError: missing or unreadable file, a colour image, integer values outside
@@ -242,11 +248,43 @@ def read_ir(
         return raw.astype(np.float32)
     if raw.dtype.kind not in "iu":
         raise DataFileError(p, f"expected integer or float IR values, got {describe_array(raw)}")
-    if raw.size and (int(raw.min()) < 0 or int(raw.max()) > 65535):
+    if raw.dtype == np.uint8:
+        return raw.astype(np.uint8)
+    if raw.size and (int(raw.min()) < 0 or int(raw.max()) > _UINT16_MAX):
         raise DataFileError(
             p, f"expected IR values in 0..65535, got {int(raw.min())}..{int(raw.max())}"
         )
     return raw.astype(np.uint16)
+
+
+def write_ir(path: StrPath, ir: ArrayLike) -> Path:
+    """Write an (H, W) IR image with its dtype kept, as PNG or ``.npy`` (chosen by the suffix).
+
+    * ``.png``: ``uint8`` or ``uint16`` IR, lossless (float IR is refused: write it as ``.npy``).
+    * ``.npy``: any integer or float IR, stored as it is.
+
+    :func:`read_ir` reads the file back unchanged (float IR as ``float32``). Parent folders are
+    created and the file is replaced atomically.
+
+    Raises:
+        InputError: ``ir`` is not a non-empty 2-D integer or float array.
+        DataFileError: a suffix other than ``.png`` / ``.npy``, or a PNG for IR that is not
+            ``uint8`` or ``uint16``.
+    """
+    p = as_path(path)
+    suffix = require_suffix(p, _IR_WRITE, "an IR image")
+    arr = np.asarray(ir)
+    if arr.ndim != 2 or arr.size == 0 or arr.dtype.kind not in "iuf":
+        raise InputError(
+            "ir", "a non-empty integer or float array of shape (H, W)", describe_array(ir)
+        )
+    if suffix == ".npy":
+        return write_bytes(p, npy_bytes(arr))
+    if arr.dtype not in (np.uint8, np.uint16):
+        raise DataFileError(
+            p, f"a PNG holds uint8 or uint16 IR, got {arr.dtype} IR (write it as a .npy file)"
+        )
+    return write_bytes(p, encode_image(p, np.ascontiguousarray(arr)))
 
 
 # -- MATLAB files ---------------------------------------------------------------------------------

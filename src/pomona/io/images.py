@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from pomona.errors import DataFileError, InputError, describe_array
 from pomona.io._paths import (
+    COLOR_IMAGE_SUFFIXES,
     StrPath,
     as_path,
     decode_image,
@@ -30,6 +31,7 @@ from pomona.io._paths import (
     encode_image,
     load_npy,
     npy_bytes,
+    png_ihdr,
     read_bytes,
     require_suffix,
     write_bytes,
@@ -44,12 +46,10 @@ __all__ = [
     "write_mask",
 ]
 
-_COLOR_READ = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 _COLOR_WRITE = (".png", ".jpg", ".jpeg")
 _MASK_READ = (".png", ".bmp", ".tif", ".tiff", ".jpg", ".jpeg")
 _LABEL_READ = (".png", ".tif", ".tiff", ".npy")
 _LABEL_WRITE = (".png", ".npy")
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 # -- colour ---------------------------------------------------------------------------------------
@@ -67,7 +67,7 @@ def read_color(path: StrPath) -> NDArray[np.uint8]:
         DataFileError: missing, empty or undecodable file, or a float / signed-integer image.
     """
     p = as_path(path)
-    require_suffix(p, _COLOR_READ, "a colour image")
+    require_suffix(p, COLOR_IMAGE_SUFFIXES, "a colour image")
     image = decode_image(p, expected="an 8- or 16-bit colour or grey image")
     if image.dtype == np.uint16:
         image = ((image.astype(np.uint32) + 128) // 257).astype(np.uint8)
@@ -225,11 +225,9 @@ def _to_int32(path: Path, labels: NDArray[Any]) -> NDArray[np.int32]:
 
 
 def _is_palette_png(path: Path) -> bool:
-    head = read_bytes(path)[:26]
-    # IHDR is the first chunk: signature (8) + length (4) + b"IHDR" (4) + width, height (8) +
-    # bit depth (1) + colour type (1); colour type 3 = indexed colour.
-    is_png = len(head) == 26 and head[:8] == _PNG_SIGNATURE and head[12:16] == b"IHDR"
-    return is_png and head[25] == 3
+    ihdr = png_ihdr(read_bytes(path)[:26])
+    # IHDR data: width, height (8 bytes), bit depth (1), colour type (1); 3 = indexed colour.
+    return ihdr is not None and len(ihdr) >= 10 and ihdr[9] == 3
 
 
 def _read_palette_indices(path: Path) -> NDArray[np.int32]:

@@ -1,0 +1,480 @@
+"""YOLO (Ultralytics / Darknet / Roboflow) text labels: read and write.
+
+Layouts read (``<r>`` is the dataset folder):
+
+* ``<r>/images/**`` + ``<r>/labels/**`` — one split;
+* ``<r>/<split>/images`` + ``<r>/<split>/labels`` (Roboflow: ``train``, ``valid``, ``test``);
+* ``<r>/images/<split>`` + ``<r>/labels/<split>`` (Ultralytics).
+
+The label of ``images/a/b.jpg`` is ``labels/a/b.txt``. Class names come from the ``class_names=``
+option, else ``<r>/data.yaml`` (or another ``*.yaml`` with ``names``, list or ``{id: name}``),
+else ``classes.txt`` / ``obj.names`` (one per line) in ``<r>`` or a labels folder; without any,
+they are ``class_0 .. class_K`` for the largest id ``K`` in the labels (Ultralytics' default).
+
+Lines (normalised to the image, corner-origin: the image spans [0, 1]):
+
+* box ``class cx cy w h`` → pomona ``x0 = (cx − w/2)·W − 0.5`` (pixel centres at integers,
+  docs/conventions.md), ``x1 = (cx + w/2)·W − 0.5``, likewise in y;
+* segment ``class x1 y1 x2 y2 ... xk yk`` (k ≥ 3) → a mask rasterised from the polygon (vertex
+  ``x·W − 0.5``) and the polygon's extent as the box;
+* oriented box ``class x1 y1 x2 y2 x3 y3 x4 y4`` → ``obb_px`` (centre, side lengths, angle of
+  the first side) and the corners' extent as the box.
+
+Which of these a 9-value line is, and whether polygons become masks, is the dataset's *task*
+(``task="detect"``, ``"segment"`` or ``"obb"``), detected when not given: ``segment`` if any line
+holds a polygon other than 8 values, else ``obb`` if any line holds 8 values, else ``detect``. In
+``detect`` polygons give boxes only (as Ultralytics does).
+
+An empty label file, and an image without a label file, mean no objects. A label file without an
+image is ignored (counted in ``describe()["extra"]["labels_without_image"]``). A malformed line —
+wrong number of values, a non-number, a normalised value outside [0, 1] by more than 1e-6, a
+negative, fractional or unknown class id — raises :class:`~pomona.errors.DataFileError` naming
+the file and the line number.
+
+Writing puts ``<out>[/<split>]/images/<id>.<ext>`` and ``labels/<id>.txt`` and a ``data.yaml``
+(``names``, ``nc``, split folders). Numbers are written with the shortest text that reads back as
+the same float, so boxes survive a round trip to within float rounding (~1e-13 px); values within
+1e-10 px of the 1/256-px grid are written on it (:func:`~pomona.io.datasets._common.snap`), so
+labels of pixel-aligned boxes read and re-written come back as identical text. Boxes that
+stick out of the image are clipped to it (YOLO cannot store them), with a warning.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from pomona.core.detections import Detections
+from pomona.errors import DataFileError, InputError
+from pomona.io._paths import read_text, write_text
+from pomona.io.datasets._common import (
+    FrameEntry,
+    fill_polygons,
+    fmt,
+    list_images,
+    mask_outline_polygon,
+    names_from_text,
+    obb_corners_px,
+    obb_from_corners_px,
+    relative_id,
+    select_split,
+    snap,
+    split_order,
+    warn,
+)
+from pomona.io.datasets._write import WriteContext, WriteItem
+from pomona.io.datasets.base import Dataset
+
+__all__ = ["YoloDataset", "looks_like_yolo", "write_yolo"]
+
+Task = Literal["detect", "segment", "obb"]
+_TASKS = ("detect", "segment", "obb")
+_TOL = 1e-6
+
+
+def _is_dir(p: Path) -> bool:
+    return p.is_dir()
+
+
+def _split_roots(root: Path) -> list[tuple[str | None, Path, Path]]:
+    """``(split, images_dir, labels_dir)`` of each split found under ``root``."""
+    images, labels = root / "images", root / "labels"
+    if _is_dir(images):
+        subdirs = sorted(p for p in images.iterdir() if p.is_dir())
+        has_files = any(p.is_file() for p in images.iterdir())
+        if subdirs and not has_files and all(_is_dir(labels / s.name) for s in subdirs):
+            order = split_order(s.name for s in subdirs)
+            return [(s, images / s, labels / s) for s in order]
+        return [(None, images, labels)]
+    found = [p.name for p in root.iterdir() if p.is_dir() and _is_dir(p / "images")]
+    return [(s, root / s / "images", root / s / "labels") for s in split_order(found)]
+
+
+def looks_like_yolo(root: Path) -> bool:
+    """True for a folder with ``images/`` + ``labels/`` (here or in split folders)."""
+    if _is_dir(root / "images") and _is_dir(root / "labels"):
+        return True
+    return any(
+        _is_dir(p / "images") and _is_dir(p / "labels") for p in root.iterdir() if p.is_dir()
+    )
+
+
+def _yaml_names(path: Path) -> tuple[str, ...] | None:
+    try:
+        data = yaml.safe_load(read_text(path, what="YAML file", allow_empty=True))
+    except yaml.YAMLError as err:
+        raise DataFileError(path, f"not valid YAML ({err})") from None
+    if not isinstance(data, dict) or "names" not in data:
+        return None
+    names = data["names"]
+    if isinstance(names, dict):
+        try:
+            ids = sorted(int(k) for k in names)
+        except (TypeError, ValueError):
+            raise DataFileError(path, "'names' must map integer ids to names") from None
+        if ids != list(range(len(ids))):
+            raise DataFileError(path, f"'names' ids must be 0..{len(ids) - 1}, got {ids}")
+        by_id = {int(k): v for k, v in names.items()}
+        return tuple(str(by_id[i]) for i in ids)
+    if isinstance(names, list):
+        return tuple(str(n) for n in names)
+    raise DataFileError(path, f"'names' must be a list or a mapping, got {type(names).__name__}")
+
+
+class _Line:
+    __slots__ = ("class_id", "kind", "values")
+
+    def __init__(self, class_id: int, kind: str, values: NDArray[np.float64]) -> None:
+        self.class_id = class_id
+        self.kind = kind  # "box", "poly" or "quad" (8 values: OBB or 4-point polygon)
+        self.values = values
+
+
+def parse_label_file(path: Path, *, n_classes: int | None) -> list[_Line]:
+    """Parse and check one label file (see the module docstring)."""
+    if not path.is_file():
+        return []
+    text = read_text(path, what="YOLO label file", allow_empty=True)
+    out: list[_Line] = []
+    for number, raw in enumerate(text.splitlines(), start=1):
+        tokens = raw.split()
+        if not tokens:
+            continue
+        where = f"line {number}"
+        n = len(tokens) - 1
+        if not (n == 4 or (n >= 6 and n % 2 == 0)):
+            raise DataFileError(
+                path,
+                f"{where}: expected 'class cx cy w h' (5 values), 'class x1 y1 ... x4 y4' (9) or "
+                f"a polygon 'class x1 y1 x2 y2 x3 y3 ...' (an odd number >= 7), got "
+                f"{len(tokens)} values: {raw.strip()[:80]!r}",
+            )
+        try:
+            cls_value = float(tokens[0])
+            values = np.array([float(t) for t in tokens[1:]], dtype=np.float64)
+        except ValueError:
+            bad = next(t for t in tokens if not _is_number(t))
+            raise DataFileError(path, f"{where}: {bad!r} is not a number") from None
+        if not math.isfinite(cls_value) or cls_value < 0 or not cls_value.is_integer():
+            raise DataFileError(
+                path, f"{where}: class id must be an integer >= 0, got {tokens[0]!r}"
+            )
+        class_id = int(cls_value)
+        if n_classes is not None and class_id >= n_classes:
+            raise DataFileError(
+                path,
+                f"{where}: class id {class_id} is unknown (the dataset has {n_classes} class "
+                f"names, ids 0..{n_classes - 1})",
+            )
+        if not np.isfinite(values).all() or (values < -_TOL).any() or (values > 1 + _TOL).any():
+            bad_v = next(
+                t for t, v in zip(tokens[1:], values, strict=True) if not -_TOL <= v <= 1 + _TOL
+            )
+            raise DataFileError(path, f"{where}: normalised value {bad_v} is outside [0, 1]")
+        kind = "box" if n == 4 else ("quad" if n == 8 else "poly")
+        out.append(_Line(class_id, kind, values))
+    return out
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+class YoloDataset(Dataset):
+    """A YOLO-format dataset (see the module docstring for layouts and conventions).
+
+    Args:
+        root: the dataset folder or its ``data.yaml``.
+        split: one split only (``"train"`` ...); None reads all.
+        class_names: names to use instead of those found in the dataset.
+        task: ``"detect"``, ``"segment"`` or ``"obb"``; detected from the labels when None.
+        name: dataset name (default: the folder name).
+    """
+
+    format = "yolo"
+
+    def __init__(
+        self,
+        root: Path | str,
+        *,
+        split: str | None = None,
+        class_names: Iterable[str] | None = None,
+        task: Task | None = None,
+        name: str | None = None,
+    ) -> None:
+        root = Path(root)
+        yaml_file: Path | None = None
+        if root.is_file():
+            yaml_file, root = root, root.parent
+        if task is not None and task not in _TASKS:
+            raise InputError("task", f"one of {list(_TASKS)}", repr(task))
+        self._task: str | None = task
+        if not root.is_dir():
+            raise DataFileError(root, "dataset folder not found")
+        roots = _split_roots(root)
+        if not roots:
+            raise DataFileError(
+                root,
+                "no 'images' folder: a YOLO dataset needs images/ and labels/ (or "
+                "<split>/images and <split>/labels)",
+            )
+        roots, all_splits = select_split(root, roots, split)
+        entries: list[FrameEntry] = []
+        self._orphans = 0
+        self._label_dirs: list[Path] = []
+        for split_name, images_dir, labels_dir in roots:
+            if not images_dir.is_dir():
+                raise DataFileError(images_dir, "images folder not found")
+            if not labels_dir.is_dir():
+                raise DataFileError(
+                    labels_dir,
+                    f"labels folder not found (the labels of {images_dir} belong here)",
+                )
+            self._label_dirs.append(labels_dir)
+            stems = set()
+            for image in list_images(images_dir):
+                rel = relative_id(image, images_dir)
+                stems.add(rel)
+                frame_id = f"{split_name}/{rel}" if split_name else rel
+                files = {"color": image, "labels": labels_dir / f"{rel}.txt"}
+                entries.append(FrameEntry(frame_id, split_name, files))
+            self._orphans += sum(
+                1
+                for p in labels_dir.rglob("*.txt")
+                if p.name != "classes.txt" and relative_id(p, labels_dir) not in stems
+            )
+        names = tuple(class_names) if class_names is not None else self._names_file(root, yaml_file)
+        self._names_known = names is not None
+        super().__init__(
+            root,
+            entries,
+            name=name,
+            split=split,
+            splits=all_splits,
+            class_names=names,
+        )
+
+    def _names_file(self, root: Path, yaml_file: Path | None) -> tuple[str, ...] | None:
+        candidates = [yaml_file] if yaml_file else []
+        candidates += [root / "data.yaml", root / "dataset.yaml"]
+        candidates += sorted(p for p in root.glob("*.y*ml") if p not in candidates)
+        for path in candidates:
+            if path is not None and path.is_file():
+                names = _yaml_names(path)
+                if names is not None:
+                    return names
+        for path in [root / "classes.txt", root / "obj.names"] + [
+            d / "classes.txt" for d in self._label_dirs
+        ]:
+            if path.is_file():
+                return names_from_text(path)
+        return None
+
+    # -- lazy dataset-wide facts ------------------------------------------------------------------
+    def _scan(self) -> None:
+        """One pass over all label files: largest class id and the kinds of lines."""
+        max_id = -1
+        kinds: set[str] = set()
+        n = len(self.class_names) if self._class_names is not None else None
+        for entry in self._entries:
+            try:
+                lines = parse_label_file(entry.files["labels"], n_classes=n)
+            except DataFileError:
+                continue  # reported when that frame is read, so other frames stay readable
+            for line in lines:
+                max_id = max(max_id, line.class_id)
+                kinds.add(line.kind)
+        if self._class_names is None:
+            self._class_names = tuple(f"class_{i}" for i in range(max_id + 1)) or ("class_0",)
+        if self._task is None:
+            self._task = "segment" if "poly" in kinds else ("obb" if "quad" in kinds else "detect")
+
+    @property
+    def task(self) -> str:
+        """``"detect"``, ``"segment"`` or ``"obb"`` (detected from the labels when not given)."""
+        if self._task is None:
+            self._scan()
+        assert self._task is not None
+        return self._task
+
+    def _load_class_names(self) -> tuple[str, ...]:
+        self._scan()
+        assert self._class_names is not None
+        return self._class_names
+
+    # -- per frame -----------------------------------------------------------------------------
+    def _truth(self, entry: FrameEntry, shape_hw: tuple[int, int], *, masks: bool) -> Detections:
+        names = self.class_names
+        task = self.task
+        path = entry.files["labels"]
+        lines = parse_label_file(path, n_classes=len(names))
+        h, w = shape_hw
+        n = len(lines)
+        boxes = np.zeros((n, 4))
+        ids = np.array([ln.class_id for ln in lines], dtype=np.int64)
+        obb = np.zeros((n, 5)) if task == "obb" else None
+        polygons: list[NDArray[np.float64]] = []
+        for i, ln in enumerate(lines):
+            v = ln.values
+            if ln.kind == "box":
+                if task != "detect":
+                    raise DataFileError(
+                        path,
+                        f"object {i + 1}: a box line in a '{task}' dataset (every line must be a "
+                        f"{'polygon' if task == 'segment' else '4-corner box'}; pass task='detect' "
+                        "to read boxes only)",
+                    )
+                cx, cy, bw, bh = v
+                boxes[i] = [
+                    (cx - bw / 2) * w - 0.5,
+                    (cy - bh / 2) * h - 0.5,
+                    (cx + bw / 2) * w - 0.5,
+                    (cy + bh / 2) * h - 0.5,
+                ]
+                continue
+            pts = v.reshape(-1, 2) * np.array([w, h]) - 0.5
+            boxes[i] = [pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max()]
+            if task == "obb":
+                if ln.kind != "quad":
+                    raise DataFileError(
+                        path, f"object {i + 1}: an oriented-box dataset needs 9 values a line"
+                    )
+                assert obb is not None
+                obb[i] = obb_from_corners_px(pts)
+            elif task == "segment":
+                polygons.append(pts)
+        mask_array = None
+        if task == "segment" and masks:
+            mask_array = (
+                np.stack([fill_polygons([p], shape_hw) for p in polygons])
+                if polygons
+                else np.zeros((0, h, w), dtype=bool)
+            )
+        return Detections(boxes, class_ids=ids, masks=mask_array, obb_px=obb, class_names=names)
+
+    def _channels(self, entry: FrameEntry) -> frozenset[str]:
+        return frozenset({"color", "masks"} if self.task == "segment" else {"color"})
+
+    def _source(self, entry: FrameEntry) -> dict[str, str]:
+        source = super()._source(entry)
+        if not entry.files["labels"].is_file():
+            del source["labels"]
+        return source
+
+    def _describe_extra(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "labels_without_image": self._orphans,
+            "images_without_labels": sum(
+                1 for e in self._entries if not e.files["labels"].is_file()
+            ),
+            "class_names_from": "dataset" if self._names_known else "default (class_<id>)",
+        }
+
+
+# -- writing ---------------------------------------------------------------------------------------
+def write_yolo(
+    items: Iterable[WriteItem], ctx: WriteContext, *, task: str = "detect"
+) -> dict[str, Any]:
+    """Write YOLO labels and images.
+
+    ``task="detect"``: boxes. ``"segment"``: each mask's outline as a polygon, traced a quarter
+    pixel outside the boundary pixels' centres, so a mask of one 4-connected part without holes
+    reads back pixel for pixel (holes and other parts are dropped; the box read back is the
+    polygon's extent, a quarter pixel inside the mask's pixel box). ``"obb"``: the four corners
+    of ``obb_px``.
+    """
+    if task not in _TASKS:
+        raise InputError("task", f"one of {list(_TASKS)}", repr(task))
+    splits: list[str | None] = []
+    clipped = 0
+    for item in items:
+        if "color" not in item.channels:
+            ctx.skip(item, "YOLO needs a colour image and the frame has none")
+            continue
+        base = ctx.split_dir(item.split)
+        if item.split not in splits:
+            splits.append(item.split)
+        image = ctx.put_color(item, base / "images" / item.rel_id)
+        label = base / "labels" / f"{item.rel_id}.txt"
+        ids = ctx.class_ids(item.truth, item.frame_id)
+        lines, n_clipped = _label_lines(item, ids, task)
+        clipped += n_clipped
+        write_text(label, "".join(f"{ln}\n" for ln in lines))
+        ctx.frames += 1
+        ctx.objects += len(lines)
+        del image
+    if clipped:
+        warn(f"{clipped} objects stuck out of their image and were clipped to it for YOLO")
+    data: dict[str, Any] = {"path": ".", "nc": len(ctx.class_names), "names": ctx.class_names}
+    for split in splits:
+        key = {"valid": "val", None: "train"}.get(split, split)
+        data.setdefault(str(key), f"{split}/images" if split else "images")
+    if None in splits and "val" not in data:
+        data["val"] = "images"
+    yaml_path = ctx.out / "data.yaml"
+    write_text(yaml_path, yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
+    ctx.files.append(str(yaml_path))
+    return {"task": task}
+
+
+def _label_lines(item: WriteItem, ids: NDArray[np.int64], task: str) -> tuple[list[str], int]:
+    det = item.truth
+    h, w = item.shape_hw
+    scale = np.array([w, h], dtype=np.float64)
+    lines: list[str] = []
+    clipped = 0
+    for i in range(len(det)):
+        cls = str(int(ids[i]))
+        if task == "detect":
+            x0, y0, x1, y1 = det.xyxy_px[i]
+            c = np.clip([x0, y0, x1, y1], [-0.5, -0.5, -0.5, -0.5], [w - 0.5, h - 0.5] * 2)
+            if not np.array_equal(c, [x0, y0, x1, y1]):
+                clipped += 1
+            x0, y0, x1, y1 = (float(v) for v in c)
+            values = [
+                ((x0 + x1) / 2 + 0.5) / w,
+                ((y0 + y1) / 2 + 0.5) / h,
+                (x1 - x0) / w,
+                (y1 - y0) / h,
+            ]
+        elif task == "obb":
+            if det.obb_px is None:
+                raise InputError(
+                    f"frame '{item.frame_id}' truth", "obb_px for task='obb'", "no oriented boxes"
+                )
+            pts = (obb_corners_px(det.obb_px[i]) + 0.5) / scale
+            values, c_flag = _clip01(pts.ravel())
+            clipped += c_flag
+        else:
+            if det.masks is None:
+                raise InputError(
+                    f"frame '{item.frame_id}' truth", "masks for task='segment'", "no masks"
+                )
+            poly = mask_outline_polygon(det.masks[i])
+            if poly is None:
+                raise InputError(
+                    f"frame '{item.frame_id}' mask {i}", "a mask with pixels", "an empty mask"
+                )
+            values, c_flag = _clip01(((poly + 0.5) / scale).ravel())
+            clipped += c_flag
+        units = [w, h] * (len(values) // 2)
+        lines.append(
+            " ".join([cls, *(fmt(snap(v, u)) for v, u in zip(values, units, strict=True))])
+        )
+    return lines, clipped
+
+
+def _clip01(values: NDArray[np.float64]) -> tuple[list[float], int]:
+    c = np.clip(values, 0.0, 1.0)
+    return [float(v) for v in c], int(not np.array_equal(c, values))
