@@ -80,14 +80,21 @@ def _fmt(value: Any) -> str:
     return escape(str(value))
 
 
+def progress_bar() -> Progress:
+    """A progress bar on stderr (hidden when stderr is not a terminal)."""
+    return Progress(*_COLUMNS, console=err, transient=False, disable=not err.is_terminal)
+
+
 def track(items: Iterable[T], *, description: str, total: int | None = None) -> Iterator[T]:
     """Iterate with a progress bar on stderr (hidden when stderr is not a terminal)."""
-    columns = (
-        TextColumn("[progress.description]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=err, transient=False, disable=not err.is_terminal) as progress:
+    with progress_bar() as progress:
         yield from progress.track(items, total=total, description=description)
+
+
+_COLUMNS = (
+    TextColumn("[progress.description]{task.description}"),
+    BarColumn(),
+    MofNCompleteColumn(),
+    TimeElapsedColumn(),
+    TimeRemainingColumn(),
+)

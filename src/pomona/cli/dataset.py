@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from pomona.cli._console import err, kv_table, out, print_json, table
+from pomona.cli._console import kv_table, out, print_json, progress_bar, table
 from pomona.cli.app import dataset_app
 
 FORMAT_HELP = "Dataset format (detected when omitted): yolo, coco, pomona, voc, ak-apple-rgbd."
@@ -83,7 +83,8 @@ def convert(
     options: dict[str, Any] = {"overwrite": overwrite}
     if task is not None:
         options["task"] = task
-    with err.status(f"converting {src} → {dst} ({to})"):
+    with progress_bar() as progress:
+        job = progress.add_task(f"converting to {to}", total=None)
         summary = convert_dataset(
             src,
             dst,
@@ -91,6 +92,7 @@ def convert(
             src_format=from_,
             split=split,
             read_options=_class_names(class_names),
+            on_frame=lambda _frame_id: progress.advance(job),
             **options,
         )
     if json_:

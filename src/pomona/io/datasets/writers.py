@@ -66,6 +66,12 @@ def _items(frames: Iterable[LabeledFrame] | Dataset) -> Iterator[WriteItem]:
         yield WriteItem.from_labeled(lf)
 
 
+def _tapped(items: Iterator[WriteItem], on_frame: Callable[[str], None]) -> Iterator[WriteItem]:
+    for item in items:
+        on_frame(item.frame_id)
+        yield item
+
+
 def write_dataset(
     frames: Iterable[LabeledFrame] | Dataset,
     out: StrPath,
@@ -75,6 +81,7 @@ def write_dataset(
     copy_images: bool = True,
     overwrite: bool = False,
     image_format: str = "png",
+    on_frame: Callable[[str], None] | None = None,
     **options: Any,
 ) -> dict[str, Any]:
     """Write labelled frames as a dataset other tools (and :func:`open_dataset`) can read.
@@ -93,6 +100,7 @@ def write_dataset(
             without a source file are still written.
         overwrite: allow writing into a folder that is not empty.
         image_format: ``"png"`` (lossless, default) or ``"jpg"`` for encoded colour images.
+        on_frame: called with each frame id as that frame is taken up (progress bars).
         **options: per format: YOLO ``task="detect"|"segment"|"obb"``; COCO
             ``extensions=False`` for plain COCO without pomona's keys; pomona
             ``depth_encoding="png16"`` (16-bit mm, default) or ``"npy"`` (float32 m, lossless).
@@ -123,6 +131,8 @@ def write_dataset(
         )
     root.mkdir(parents=True, exist_ok=True)
     items = _items(frames)
+    if on_frame is not None:
+        items = _tapped(items, on_frame)
     if fmt == "yolo":
         from pomona.io.datasets.yolo import write_yolo
 
