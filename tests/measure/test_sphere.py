@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pomona import InputError
-from pomona.measure import fit_sphere
+from pomona.measure import fit_sphere, fit_sphere_robust
 
 
 def _cap(
@@ -56,3 +56,20 @@ def test_nan_rows_are_ignored_and_bad_input_refused() -> None:
         fit_sphere(pts[:3])
     with pytest.raises(InputError, match=r"\(N, 3\)"):
         fit_sphere(np.zeros((10, 2)))
+
+
+def test_robust_fit_ignores_mixed_pixels() -> None:
+    rng = np.random.default_rng(3)
+    center = np.array([0.05, 0.0, 1.0])
+    pts = _cap(center, 0.04, 800, 70.0, rng) + rng.normal(0, 0.0005, (800, 3))
+    # 10 % of the points pushed 5-30 cm back along their rays (mixed silhouette pixels)
+    bad = rng.choice(800, 80, replace=False)
+    pts[bad] += (pts[bad] / np.linalg.norm(pts[bad], axis=1, keepdims=True)) * rng.uniform(
+        0.05, 0.3, (80, 1)
+    )
+    plain = fit_sphere(pts)
+    robust = fit_sphere_robust(pts)
+    assert np.linalg.norm(robust.center_m - center) < 0.002
+    assert robust.radius_m == pytest.approx(0.04, abs=0.002)
+    assert np.linalg.norm(plain.center_m - center) > 3 * np.linalg.norm(robust.center_m - center)
+    assert robust.n_points < 800

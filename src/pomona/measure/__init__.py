@@ -6,6 +6,6 @@ least-squares sphere fit that they are compared against.
 
 from __future__ import annotations
 
-from pomona.measure.sphere import SphereFit, fit_sphere
+from pomona.measure.sphere import SphereFit, fit_sphere, fit_sphere_robust
 
-__all__ = ["SphereFit", "fit_sphere"]
+__all__ = ["SphereFit", "fit_sphere", "fit_sphere_robust"]
