@@ -28,4 +28,4 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 
 # Register commands (imports for their side effect on the apps above).
-from pomona.cli import bench, dataset, demo, evaluate, info  # noqa: E402, F401
+from pomona.cli import bench, dataset, demo, evaluate, info, synth  # noqa: E402, F401
