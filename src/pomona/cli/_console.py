@@ -4,6 +4,7 @@ progress bars that go to stderr (so ``--json`` output on stdout stays clean)."""
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -22,6 +23,8 @@ from rich.table import Table
 T = TypeVar("T")
 
 out = Console(soft_wrap=True)
+if not out.is_terminal and "COLUMNS" not in os.environ:
+    out = Console(soft_wrap=True, width=160)  # tables in logs and pipes: do not squeeze to 80
 err = Console(stderr=True, soft_wrap=True)
 
 

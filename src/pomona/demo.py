@@ -1,0 +1,349 @@
+"""``pomona demo``: synthetic RGB-D scenes → dataset → measurement → results and a report.
+
+The demo exercises the whole foundation on data pomona makes itself, so it runs on a fresh machine
+with no downloads:
+
+1. render ``n`` seeded synthetic scenes (:mod:`pomona.synth`) with exact ground truth and write them
+   as a pomona dataset (COCO JSON + PNG colour + 16-bit depth);
+2. read the dataset back through the same loader real data uses (:func:`pomona.io.open_dataset`);
+3. for every fruit, back-project its mask's depth (:func:`pomona.camera.depth_to_valid_points`) and
+   fit a sphere robustly (:func:`pomona.measure.fit_sphere_robust`) → centre and diameter;
+4. write per-fruit JSON/CSV, overlays with the size written on each fruit, and ``report.html`` with
+   the errors against ground truth (003 Table 1 statistics, 3D centre error).
+
+Until the segmentation stage (issue 4) and the sizing stage (issue 5) land, the fruit masks are the
+dataset's ground-truth instance masks and the size is the sphere fit's diameter; the report says so.
+"""
+
+from __future__ import annotations
+
+import html
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.camera import depth_to_valid_points
+from pomona.core import (
+    Fruit,
+    FruitQuality,
+    LabeledFrame,
+    SceneResult,
+    results_to_csv,
+    results_to_json,
+)
+from pomona.errors import InputError, PomonaError
+from pomona.evaluate import position_error_stats, size_error_stats
+from pomona.measure import fit_sphere_robust
+
+DEFAULT_PRESET = "cluster"
+MIN_POINTS = 50
+"""Fewer valid depth points than this inside a (shrunken) mask: the fruit is flagged, not sized."""
+PLAUSIBLE_DIAMETER_MM = (20.0, 240.0)
+"""A fitted diameter outside this range is flagged ``size_implausible`` and not reported."""
+
+
+def measure_fruits(
+    sample: LabeledFrame, *, min_points: int = MIN_POINTS, erode_px: int = 2
+) -> SceneResult:
+    """Centre and diameter of every fruit in ``sample.truth`` from the frame's depth.
+
+    Each mask is eroded by ``erode_px`` pixels first, so silhouette pixels whose depth mixes fruit
+    and background are not used; the sphere fit rejects the remaining outliers.
+    """
+    frame = sample.frame
+    depth = frame.require_depth()
+    intrinsics = frame.require_intrinsics()
+    truth = sample.truth
+    if truth.masks is None:
+        raise InputError(f"frame '{frame.frame_id}' ground truth", "instance masks", "boxes only")
+    kernel = np.ones((3, 3), np.uint8)
+    visible = truth.data.get("visible_fraction")
+    fruits = []
+    started = time.perf_counter()
+    for i in range(len(truth)):
+        mask = truth.masks[i]
+        if erode_px:
+            mask = cv2.erode(mask.astype(np.uint8), kernel, iterations=erode_px).astype(bool)
+        points, _ = depth_to_valid_points(depth, intrinsics, mask=mask)
+        quality_kw: dict[str, Any] = {
+            "valid_depth_count": len(points),
+            "visible_fraction": None if visible is None else float(visible[i]),
+        }
+        common: dict[str, Any] = {
+            "fruit_id": i,
+            "box_xyxy_px": truth.xyxy_px[i],
+            "class_name": truth.class_labels[i],
+            "label": str(truth.data["label"][i]) if "label" in truth.data else "",
+            "method": "sphere-fit",
+        }
+        if len(points) < min_points:
+            fruits.append(
+                Fruit(**common, quality=FruitQuality(**quality_kw, flags=("too_little_depth",)))
+            )
+            continue
+        fit = fit_sphere_robust(points)
+        lo, hi = PLAUSIBLE_DIAMETER_MM
+        if not lo <= 2000.0 * fit.radius_m <= hi:
+            fruits.append(
+                Fruit(**common, quality=FruitQuality(**quality_kw, flags=("size_implausible",)))
+            )
+            continue
+        fruits.append(
+            Fruit(
+                **common,
+                center_m=fit.center_m,
+                diameter_equatorial_mm=2000.0 * fit.radius_m,
+                quality=FruitQuality(**quality_kw),
+            )
+        )
+    return SceneResult(
+        frame_id=frame.frame_id,
+        fruits=tuple(fruits),
+        detections=truth.without_masks(),
+        intrinsics=intrinsics,
+        timestamp_s=frame.timestamp_s,
+        pipeline="demo: ground-truth masks + robust sphere fit",
+        timings_ms={"measure": 1000.0 * (time.perf_counter() - started)},
+    )
+
+
+def draw_overlay(sample: LabeledFrame, result: SceneResult) -> NDArray[np.uint8]:
+    """The colour image with each fruit's outline and its measured diameter written on it
+    (as 003 Fig. 10). Flagged fruit are drawn in red without a size."""
+    image = np.array(sample.frame.require_color(), copy=True)
+    masks = sample.truth.masks
+    for fruit in result.fruits:
+        ok = fruit.diameter_equatorial_mm is not None
+        colour = (255, 255, 255) if ok else (255, 60, 60)
+        if masks is not None:
+            contours, _ = cv2.findContours(
+                masks[fruit.fruit_id].astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+            )
+            cv2.drawContours(image, contours, -1, colour, 1, lineType=cv2.LINE_AA)
+        if fruit.box_xyxy_px is None:
+            continue
+        x0, y0 = int(fruit.box_xyxy_px[0]), int(fruit.box_xyxy_px[1])
+        text = f"{fruit.diameter_equatorial_mm:.0f} mm" if ok else " ".join(fruit.quality.flags)
+        scale = max(0.35, image.shape[1] / 1600)
+        org = (max(x0, 0), max(y0 - 3, 10))
+        cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+    return image
+
+
+@dataclass(frozen=True, slots=True)
+class DemoSummary:
+    """What :func:`run_demo` produced and measured."""
+
+    out_dir: Path
+    dataset_dir: Path
+    report: Path
+    preset: str
+    seed: int
+    frames: int
+    frames_failed: tuple[str, ...]
+    fruits_true: int
+    fruits_sized: int
+    fruits_flagged: int
+    diameter: dict[str, Any] | None
+    center: dict[str, Any] | None
+    render_ms_per_frame: float
+    measure_ms_per_frame: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "out_dir": str(self.out_dir),
+            "dataset_dir": str(self.dataset_dir),
+            "report": str(self.report),
+            "preset": self.preset,
+            "seed": self.seed,
+            "frames": self.frames,
+            "frames_failed": list(self.frames_failed),
+            "fruits_true": self.fruits_true,
+            "fruits_sized": self.fruits_sized,
+            "fruits_flagged": self.fruits_flagged,
+            "equatorial_diameter_error": self.diameter,
+            "center_error": self.center,
+            "render_ms_per_frame": self.render_ms_per_frame,
+            "measure_ms_per_frame": self.measure_ms_per_frame,
+        }
+
+
+def run_demo(
+    out_dir: Path,
+    *,
+    n: int = 4,
+    seed: int = 0,
+    preset: str = DEFAULT_PRESET,
+    scene_overrides: Mapping[str, Any] | None = None,
+    on_step: Callable[[str], None] | None = None,
+) -> DemoSummary:
+    """Run the demo into ``out_dir`` (created; existing demo files are overwritten).
+
+    Args:
+        out_dir: output folder: ``dataset/``, ``previews/``, ``overlays/``, ``results.json``,
+            ``fruits.csv``, ``report.html``.
+        n: number of scenes.
+        seed: seed of the first scene; scene ``i`` uses ``seed + i``.
+        preset: a :data:`pomona.synth.PRESETS` name.
+        scene_overrides: passed to :func:`pomona.synth.generate_scene` (e.g. ``lighting``,
+            ``resolution_scale``).
+        on_step: called with a short description at each step and frame (progress display).
+    """
+    from pomona import synth
+    from pomona.io import open_dataset, write_color, write_dataset
+
+    if n < 1:
+        raise InputError("n", "at least 1 scene", str(n))
+    if preset not in synth.PRESETS:
+        raise InputError("preset", f"one of {sorted(synth.PRESETS)}", repr(preset))
+    step = on_step or (lambda _msg: None)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dataset_dir = out_dir / "dataset"
+
+    render_s = 0.0
+
+    def scenes() -> Any:
+        nonlocal render_s
+        for i in range(n):
+            step(f"render scene {i + 1}/{n}")
+            started = time.perf_counter()
+            sample = synth.render_rgbd(
+                synth.generate_scene(preset, seed=seed + i, **(scene_overrides or {}))
+            )
+            render_s += time.perf_counter() - started
+            yield sample
+
+    write_dataset(scenes(), dataset_dir, format="pomona", overwrite=True)
+    dataset = open_dataset(dataset_dir)
+
+    results: list[SceneResult] = []
+    failed: list[str] = []
+    est_d, true_d, est_c, true_c = [], [], [], []
+    measure_s = 0.0
+    previews: dict[str, list[Path]] = {}
+    for i in range(len(dataset)):
+        frame_id = dataset.frame_ids[i]
+        step(f"measure {frame_id}")
+        try:
+            sample = dataset[i]
+            started = time.perf_counter()
+            result = measure_fruits(sample)
+            measure_s += time.perf_counter() - started
+        except PomonaError as exc:  # a bad frame is reported, the others go on
+            failed.append(f"{frame_id}: {exc}")
+            continue
+        results.append(result)
+        stem = frame_id.replace("/", "_")
+        previews[frame_id] = synth.write_previews(sample, out_dir / "previews", stem=stem)
+        overlay = out_dir / "overlays" / f"{stem}.png"
+        write_color(overlay, draw_overlay(sample, result))
+        previews[frame_id].append(overlay)
+        truth_d = sample.truth.data.get("diameter_equatorial_mm")
+        for fruit in result.fruits:
+            if fruit.diameter_equatorial_mm is None or fruit.center_m is None:
+                continue
+            if truth_d is not None:
+                est_d.append(fruit.diameter_equatorial_mm)
+                true_d.append(float(truth_d[fruit.fruit_id]))
+            if sample.fruits:
+                center = sample.fruits[fruit.fruit_id].center_m
+                if center is not None:
+                    est_c.append(fruit.center_m)
+                    true_c.append(center)
+
+    (out_dir / "results.json").write_text(results_to_json(results, include_masks=False))
+    (out_dir / "fruits.csv").write_text(results_to_csv(results))
+    fruits = [f for r in results for f in r.fruits]
+    summary = DemoSummary(
+        out_dir=out_dir,
+        dataset_dir=dataset_dir,
+        report=out_dir / "report.html",
+        preset=preset,
+        seed=seed,
+        frames=len(results),
+        frames_failed=tuple(failed),
+        fruits_true=len(fruits),
+        fruits_sized=sum(f.diameter_equatorial_mm is not None for f in fruits),
+        fruits_flagged=sum(not f.quality.ok for f in fruits),
+        diameter=size_error_stats(est_d, true_d).to_dict() if est_d else None,
+        center=position_error_stats(np.array(est_c), np.array(true_c)).to_dict() if est_c else None,
+        render_ms_per_frame=1000.0 * render_s / n,
+        measure_ms_per_frame=1000.0 * measure_s / max(len(results), 1),
+    )
+    step("write report")
+    summary.report.write_text(_report_html(summary, results, previews))
+    return summary
+
+
+def _report_html(
+    summary: DemoSummary, results: list[SceneResult], previews: dict[str, list[Path]]
+) -> str:
+    def rows(data: dict[str, Any] | None) -> str:
+        if not data:
+            return "<tr><td colspan=2>no sized fruit</td></tr>"
+        return "".join(
+            f"<tr><td>{html.escape(k)}</td><td>{v:.4g}</td></tr>"
+            if isinstance(v, float)
+            else f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>"
+            for k, v in data.items()
+        )
+
+    def num(value: float | None, spec: str) -> str:
+        return "" if value is None else format(value, spec)
+
+    frames = []
+    for result in results:
+        images = "".join(
+            f'<img src="{html.escape(p.relative_to(summary.out_dir).as_posix())}" alt="{p.stem}">'
+            for p in previews.get(result.frame_id, [])
+        )
+        fruit_rows = "".join(
+            "<tr>"
+            f"<td>{f.fruit_id}</td><td>{html.escape(f.label)}</td>"
+            f"<td>{num(f.diameter_equatorial_mm, '.1f')}</td>"
+            f"<td>{'' if f.center_m is None else ', '.join(f'{c:.3f}' for c in f.center_m)}</td>"
+            f"<td>{f.quality.valid_depth_count}</td>"
+            f"<td>{num(f.quality.visible_fraction, '.2f')}</td>"
+            f"<td>{html.escape(' '.join(f.quality.flags))}</td>"
+            "</tr>"
+            for f in result.fruits
+        )
+        frames.append(
+            f"<h3>{html.escape(result.frame_id)}</h3><div class=imgs>{images}</div>"
+            "<table><tr><th>id</th><th>label</th><th>diameter mm</th><th>centre m (camera)</th>"
+            f"<th>valid depth</th><th>visible</th><th>flags</th></tr>{fruit_rows}</table>"
+        )
+    failed = "".join(f"<li>{html.escape(f)}</li>" for f in summary.frames_failed)
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>pomona demo</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:1400px}} table{{border-collapse:collapse;
+margin:0.5em 0}} td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}
+.imgs img{{max-width:32%;margin:2px}}</style></head><body>
+<h1>pomona demo</h1>
+<p>{summary.frames} synthetic scenes of preset <b>{html.escape(summary.preset)}</b> (seed
+{summary.seed}), written as a pomona dataset in <code>dataset/</code> and read back through the
+same loader real data uses. Each fruit's ground-truth mask (the segmentation stage is not in yet)
+is eroded by 2 px, its depth back-projected and a sphere fitted robustly (RANSAC + least squares):
+the sphere's centre and diameter are the fruit's. Fruit with fewer than {MIN_POINTS} valid depth
+points are flagged <code>too_little_depth</code>, and fits outside
+{PLAUSIBLE_DIAMETER_MM[0]:.0f}–{PLAUSIBLE_DIAMETER_MM[1]:.0f} mm <code>size_implausible</code>;
+neither is sized.</p>
+<p>{summary.fruits_true} fruit, {summary.fruits_sized} sized, {summary.fruits_flagged} flagged.
+Render {summary.render_ms_per_frame:.0f} ms/frame, measurement {summary.measure_ms_per_frame:.0f}
+ms/frame.</p>
+{f"<p>Frames that failed:</p><ul>{failed}</ul>" if failed else ""}
+<h2>Equatorial diameter error (003 Table 1 statistics)</h2><table>{rows(summary.diameter)}</table>
+<h2>3D centre error</h2><table>{rows(summary.center)}</table>
+<p>Per-fruit results: <a href="results.json">results.json</a>,
+<a href="fruits.csv">fruits.csv</a>.</p>
+<h2>Frames</h2>{"".join(frames)}
+</body></html>
+"""
