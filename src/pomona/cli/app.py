@@ -23,7 +23,12 @@ eval_app = typer.Typer(
 bench_app = typer.Typer(
     help="Speed benchmarks that print comparable figures (ratios in one run).", no_args_is_help=True
 )
+train_app = typer.Typer(
+    help="Train models (SVM colour classifier, detectors) from datasets or region files.",
+    no_args_is_help=True,
+)
 app.add_typer(dataset_app, name="dataset")
+app.add_typer(train_app, name="train")
 app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 
