@@ -27,10 +27,15 @@ train_app = typer.Typer(
     help="Train models (SVM colour classifier, detectors) from datasets or region files.",
     no_args_is_help=True,
 )
+calibrate_app = typer.Typer(
+    help="Calibrate cameras, stereo rigs and hand–eye transforms from checkerboard images.",
+    no_args_is_help=True,
+)
 app.add_typer(dataset_app, name="dataset")
+app.add_typer(calibrate_app, name="calibrate")
 app.add_typer(train_app, name="train")
 app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 
 # Register commands (imports for their side effect on the apps above).
-from pomona.cli import bench, dataset, demo, evaluate, info, synth  # noqa: E402, F401
+from pomona.cli import bench, dataset, demo, evaluate, info, run, synth  # noqa: E402, F401
