@@ -24,117 +24,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
-from numpy.typing import NDArray
 
-from pomona.camera import depth_to_valid_points
-from pomona.core import (
-    Fruit,
-    FruitQuality,
-    LabeledFrame,
-    SceneResult,
-    results_to_csv,
-    results_to_json,
-)
+from pomona.core import SceneResult, results_to_csv, results_to_json
 from pomona.errors import InputError, PomonaError
 from pomona.evaluate import position_error_stats, size_error_stats
-from pomona.measure import fit_sphere_robust
+from pomona.measure.stages import MIN_POINTS, PLAUSIBLE_DIAMETER_MM
+from pomona.pipeline import Pipeline
+from pomona.report import draw_overlay
 
 DEFAULT_PRESET = "cluster"
-MIN_POINTS = 50
-"""Fewer valid depth points than this inside a (shrunken) mask: the fruit is flagged, not sized."""
-PLAUSIBLE_DIAMETER_MM = (20.0, 240.0)
-"""A fitted diameter outside this range is flagged ``size_implausible`` and not reported."""
-
-
-def measure_fruits(
-    sample: LabeledFrame, *, min_points: int = MIN_POINTS, erode_px: int = 2
-) -> SceneResult:
-    """Centre and diameter of every fruit in ``sample.truth`` from the frame's depth.
-
-    Each mask is eroded by ``erode_px`` pixels first, so silhouette pixels whose depth mixes fruit
-    and background are not used; the sphere fit rejects the remaining outliers.
-    """
-    frame = sample.frame
-    depth = frame.require_depth()
-    intrinsics = frame.require_intrinsics()
-    truth = sample.truth
-    if truth.masks is None:
-        raise InputError(f"frame '{frame.frame_id}' ground truth", "instance masks", "boxes only")
-    kernel = np.ones((3, 3), np.uint8)
-    visible = truth.data.get("visible_fraction")
-    fruits = []
-    started = time.perf_counter()
-    for i in range(len(truth)):
-        mask = truth.masks[i]
-        if erode_px:
-            mask = cv2.erode(mask.astype(np.uint8), kernel, iterations=erode_px).astype(bool)
-        points, _ = depth_to_valid_points(depth, intrinsics, mask=mask)
-        quality_kw: dict[str, Any] = {
-            "valid_depth_count": len(points),
-            "visible_fraction": None if visible is None else float(visible[i]),
-        }
-        common: dict[str, Any] = {
-            "fruit_id": i,
-            "box_xyxy_px": truth.xyxy_px[i],
-            "class_name": truth.class_labels[i],
-            "label": str(truth.data["label"][i]) if "label" in truth.data else "",
-            "method": "sphere-fit",
-        }
-        if len(points) < min_points:
-            fruits.append(
-                Fruit(**common, quality=FruitQuality(**quality_kw, flags=("too_little_depth",)))
-            )
-            continue
-        fit = fit_sphere_robust(points)
-        lo, hi = PLAUSIBLE_DIAMETER_MM
-        if not lo <= 2000.0 * fit.radius_m <= hi:
-            fruits.append(
-                Fruit(**common, quality=FruitQuality(**quality_kw, flags=("size_implausible",)))
-            )
-            continue
-        fruits.append(
-            Fruit(
-                **common,
-                center_m=fit.center_m,
-                diameter_equatorial_mm=2000.0 * fit.radius_m,
-                quality=FruitQuality(**quality_kw),
-            )
-        )
-    return SceneResult(
-        frame_id=frame.frame_id,
-        fruits=tuple(fruits),
-        detections=truth.without_masks(),
-        intrinsics=intrinsics,
-        timestamp_s=frame.timestamp_s,
-        pipeline="demo: ground-truth masks + robust sphere fit",
-        timings_ms={"measure": 1000.0 * (time.perf_counter() - started)},
-    )
-
-
-def draw_overlay(sample: LabeledFrame, result: SceneResult) -> NDArray[np.uint8]:
-    """The colour image with each fruit's outline and its measured diameter written on it
-    (as 003 Fig. 10). Flagged fruit are drawn in red without a size."""
-    image = np.array(sample.frame.require_color(), copy=True)
-    masks = sample.truth.masks
-    for fruit in result.fruits:
-        ok = fruit.diameter_equatorial_mm is not None
-        colour = (255, 255, 255) if ok else (255, 60, 60)
-        if masks is not None:
-            contours, _ = cv2.findContours(
-                masks[fruit.fruit_id].astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
-            )
-            cv2.drawContours(image, contours, -1, colour, 1, lineType=cv2.LINE_AA)
-        if fruit.box_xyxy_px is None:
-            continue
-        x0, y0 = int(fruit.box_xyxy_px[0]), int(fruit.box_xyxy_px[1])
-        text = f"{fruit.diameter_equatorial_mm:.0f} mm" if ok else " ".join(fruit.quality.flags)
-        scale = max(0.35, image.shape[1] / 1600)
-        org = (max(x0, 0), max(y0 - 3, 10))
-        cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
-    return image
+DEMO_PIPELINE = {
+    "name": "demo",
+    "description": "ground-truth masks of the synthetic scenes → 3D centre and size from depth",
+    "input": "rgbd",
+    "stages": [{"name": "truth-masks"}, {"name": "measure"}],
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -223,6 +128,7 @@ def run_demo(
 
     write_dataset(scenes(), dataset_dir, format="pomona", overwrite=True)
     dataset = open_dataset(dataset_dir)
+    pipeline = Pipeline.from_config(DEMO_PIPELINE)
 
     results: list[SceneResult] = []
     failed: list[str] = []
@@ -235,7 +141,7 @@ def run_demo(
         try:
             sample = dataset[i]
             started = time.perf_counter()
-            result = measure_fruits(sample)
+            result = pipeline.run(sample)
             measure_s += time.perf_counter() - started
         except PomonaError as exc:  # a bad frame is reported, the others go on
             failed.append(f"{frame_id}: {exc}")
@@ -244,7 +150,7 @@ def run_demo(
         stem = frame_id.replace("/", "_")
         previews[frame_id] = synth.write_previews(sample, out_dir / "previews", stem=stem)
         overlay = out_dir / "overlays" / f"{stem}.png"
-        write_color(overlay, draw_overlay(sample, result))
+        write_color(overlay, draw_overlay(sample.frame, result, masks=sample.truth))
         previews[frame_id].append(overlay)
         truth_d = sample.truth.data.get("diameter_equatorial_mm")
         for fruit in result.fruits:

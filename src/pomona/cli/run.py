@@ -1,0 +1,149 @@
+"""``pomona run``: a pipeline over a dataset or over colour + depth files."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from pomona.cli._console import kv_table, out, print_error, print_json, progress_bar
+from pomona.cli.app import app
+from pomona.core import LabeledFrame, RGBDFrame, SceneResult
+from pomona.errors import InputError
+
+
+def _intrinsics_source(value: str | None):  # type: ignore[no-untyped-def]
+    if value is None:
+        return None
+    from pomona.io import preset_intrinsics, read_intrinsics
+
+    return read_intrinsics(value) if Path(value).exists() else preset_intrinsics(value)
+
+
+def _collect_truth_sizes(sample: LabeledFrame, truth: dict[str, list[float]]) -> None:
+    """Add a labelled frame's caliper diameters (reference objects excluded) to ``truth``."""
+    data = sample.truth.data
+    fruit = ~np.asarray(data.get("is_reference", np.zeros(len(sample.truth), bool)), dtype=bool)
+    for key in ("equatorial", "polar"):
+        column = f"diameter_{key}_mm"
+        if column in data:
+            truth[key].extend(float(v) for v in np.asarray(data[column])[fruit])
+
+
+@app.command()
+def run(
+    inputs: list[Path] = typer.Argument(
+        ..., help="A dataset folder/annotation file, or colour image files (with --depth)."
+    ),
+    config: str = typer.Option(
+        ..., "--config", "-c", help="Pipeline config: a built-in name or a YAML/JSON/TOML file."
+    ),
+    out_dir: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    depth: list[Path] = typer.Option(
+        [], "--depth", help="Depth files matching the colour images, in order."
+    ),
+    intrinsics: str | None = typer.Option(
+        None, help="Calibration file or intrinsics preset name (overrides the dataset's)."
+    ),
+    format_: str | None = typer.Option(None, "--format", "-f", help="Dataset format."),
+    overlays: bool = typer.Option(True, help="Write overlay images with the sizes."),
+    json_: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+) -> None:
+    """Run a pipeline (e.g. ``rgbd-truth-masks``) frame by frame; a bad frame is reported and the
+    others are processed; results.json, fruits.csv, overlays/ and plots/ go to --out."""
+    from pomona.core import results_to_csv, results_to_json
+    from pomona.io import open_dataset, read_color, read_depth, write_color
+    from pomona.pipeline import Pipeline, builtin_configs, run_batch
+    from pomona.report import draw_overlay, plot_size_distribution
+
+    pipeline = Pipeline.from_config(config if config in builtin_configs() else Path(config))
+    camera = _intrinsics_source(intrinsics)
+    loaders: list[Callable[[], LabeledFrame | RGBDFrame]]
+    if len(inputs) == 1 and (inputs[0].is_dir() or inputs[0].suffix.lower() == ".json"):
+        dataset = open_dataset(inputs[0], format=format_)
+        frame_ids = list(dataset.frame_ids)
+
+        def from_dataset(i: int) -> Callable[[], LabeledFrame | RGBDFrame]:
+            def load() -> LabeledFrame | RGBDFrame:
+                sample = dataset[i]
+                if camera is None:
+                    return sample
+                return LabeledFrame(
+                    sample.frame.with_intrinsics(camera),
+                    sample.truth,
+                    sample.fruits,
+                    sample.semantic,
+                    sample.semantic_names,
+                    sample.camera_pose,
+                    sample.source,
+                )
+
+            return load
+
+        loaders = [from_dataset(i) for i in range(len(dataset))]
+    else:
+        if depth and len(depth) != len(inputs):
+            raise InputError(
+                "--depth", f"{len(inputs)} depth files, one per image", str(len(depth))
+            )
+        frame_ids = [p.stem for p in inputs]
+
+        def from_files(color: Path, depth_file: Path | None) -> Callable[[], RGBDFrame]:
+            return lambda: RGBDFrame(
+                read_color(color),
+                None if depth_file is None else read_depth(depth_file),
+                camera,
+                frame_id=color.stem,
+            )
+
+        loaders = [from_files(c, depth[i] if depth else None) for i, c in enumerate(inputs)]
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results: list[SceneResult] = []
+    errors: dict[str, str] = {}
+    truth: dict[str, list[float]] = {"equatorial": [], "polar": []}
+    with progress_bar() as progress:
+        job = progress.add_task(pipeline.config.name, total=len(loaders))
+        for outcome in run_batch(pipeline, loaders, frame_ids):
+            progress.advance(job)
+            if outcome.result is None:
+                errors[outcome.frame_id] = outcome.error or "failed"
+                print_error(f"{outcome.frame_id}: {outcome.error}")
+                continue
+            results.append(outcome.result)
+            item = outcome.item
+            frame = item.frame if isinstance(item, LabeledFrame) else item
+            if isinstance(item, LabeledFrame):
+                _collect_truth_sizes(item, truth)
+            if overlays and frame is not None:
+                masks = item.truth if isinstance(item, LabeledFrame) else None
+                stem = outcome.frame_id.replace("/", "_")
+                overlay = draw_overlay(frame, outcome.result, masks=masks)
+                write_color(out_dir / "overlays" / f"{stem}.png", overlay)
+
+    (out_dir / "results.json").write_text(results_to_json(results, include_masks=False))
+    (out_dir / "fruits.csv").write_text(results_to_csv(results))
+    if errors:
+        (out_dir / "errors.json").write_text(json.dumps(errors, indent=1))
+    plot = plot_size_distribution(results, out_dir / "plots" / "sizes.png", truth_mm=truth)
+    fruits = [f for r in results for f in r.fruits]
+    summary = {
+        "pipeline": pipeline.config.name,
+        "frames": len(loaders),
+        "frames_done": len(results),
+        "frames_failed": len(errors),
+        "fruits": len(fruits),
+        "fruits_sized": sum(f.diameter_equatorial_mm is not None for f in fruits),
+        "fruits_flagged": sum(not f.quality.ok for f in fruits),
+        "out": str(out_dir),
+        "plot": str(plot),
+    }
+    if json_:
+        print_json(summary)
+    else:
+        out.print(kv_table(f"pomona run {pipeline.config.name}", summary))
+    if errors:
+        raise typer.Exit(code=1)

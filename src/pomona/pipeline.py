@@ -1,0 +1,304 @@
+"""Pipelines: a configured chain of named stages, the same object for the CLI and the API.
+
+A pipeline config (YAML, JSON or TOML; validated) names its stages in order::
+
+    name: rgbd-sizing
+    description: colour + registered depth → SVM segmentation → instances → sizes
+    input: rgbd
+    stages:
+      - name: svm-segment
+      - name: fruit-instances
+        params: {min_area_px: 150}
+      - name: measure
+        params: {method: ellipse-poles}
+
+Every stage is a function ``(state: FrameState, **params) -> FrameState`` registered under a name
+with :func:`register_stage`; the built-in configs live in ``pomona/configs/`` and are chosen by name
+(``pomona run --config rgbd-sizing``). :meth:`Pipeline.run` processes one frame into a
+:class:`~pomona.core.SceneResult`; :func:`run_batch` processes a dataset frame by frame, reports a
+bad frame and goes on, and writes every result it has.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import json
+import time
+import tomllib
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from pomona.core import Detections, Fruit, LabeledFrame, RGBDFrame, SceneResult
+from pomona.errors import DataFileError, InputError, PomonaError
+
+
+# -- configuration ------------------------------------------------------------------------------
+class StageConfig(BaseModel):
+    """One stage of a pipeline: a registered stage name and its keyword parameters."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class PipelineConfig(BaseModel):
+    """A validated pipeline description."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str
+    description: str = ""
+    input: Literal["rgbd", "depth", "color"] = "rgbd"
+    stages: tuple[StageConfig, ...]
+
+    @classmethod
+    def load(cls, source: str | Path | Mapping[str, Any]) -> PipelineConfig:
+        """From a mapping, a config file (``.yaml``/``.yml``/``.json``/``.toml``) or the name of
+        a built-in config (:func:`builtin_configs`)."""
+        if isinstance(source, Mapping):
+            return cls._validate(dict(source), "pipeline config")
+        path = Path(source)
+        if not path.suffix and not path.exists():
+            builtin = builtin_configs()
+            if str(source) not in builtin:
+                raise InputError(
+                    "pipeline config",
+                    f"a config file or one of the built-in configs {sorted(builtin)}",
+                    repr(str(source)),
+                )
+            path = builtin[str(source)]
+        if not path.is_file():
+            raise DataFileError(path, "pipeline config file not found")
+        text = path.read_text(encoding="utf-8")
+        try:
+            if path.suffix.lower() == ".toml":
+                data = tomllib.loads(text)
+            elif path.suffix.lower() == ".json":
+                data = json.loads(text)
+            else:
+                data = yaml.safe_load(text)
+        except (yaml.YAMLError, json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise DataFileError(path, f"not a valid {path.suffix or 'YAML'} file: {exc}") from None
+        if not isinstance(data, dict):
+            raise DataFileError(path, "expected a mapping with 'name' and 'stages'")
+        return cls._validate(data, str(path))
+
+    @classmethod
+    def _validate(cls, data: dict[str, Any], where: str) -> PipelineConfig:
+        try:
+            config = cls.model_validate(data)
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()
+            )
+            raise InputError(where, "a valid pipeline config", problems) from None
+        for i, stage in enumerate(config.stages):
+            if stage.name not in stage_registry():
+                raise InputError(
+                    f"{where} stages[{i}].name",
+                    f"a registered stage {sorted(stage_registry())}",
+                    repr(stage.name),
+                )
+        return config
+
+
+def builtin_configs() -> dict[str, Path]:
+    """Names of the configs shipped in ``pomona/configs/`` → their files."""
+    root = resources.files("pomona") / "configs"
+    return {
+        Path(str(item)).stem: Path(str(item))
+        for item in root.iterdir()
+        if str(item).endswith((".yaml", ".yml"))
+    }
+
+
+# -- the state that flows through the stages ----------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class FrameState:
+    """What the stages know about one frame so far.
+
+    Attributes:
+        frame: the input frame.
+        sample: the frame with ground truth, when the input is a labelled dataset.
+        labels: semantic label map (H, W) from a segmentation stage (ids into ``label_names``).
+        label_names: names of the label ids.
+        detections: fruit detections (boxes, masks, ellipse data) from a detection stage.
+        fruits: per-fruit 3D results from a measurement stage.
+        timings_ms: wall time per stage.
+        warnings: non-fatal problems.
+    """
+
+    frame: RGBDFrame
+    sample: LabeledFrame | None = None
+    labels: NDArray[np.int32] | None = None
+    label_names: tuple[str, ...] = ()
+    detections: Detections | None = None
+    fruits: tuple[Fruit, ...] = ()
+    timings_ms: Mapping[str, float] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    def replace(self, **changes: Any) -> FrameState:
+        return dataclasses.replace(self, **changes)
+
+    def require_detections(self, stage: str) -> Detections:
+        if self.detections is None:
+            raise InputError(
+                f"stage '{stage}' on frame '{self.frame.frame_id}'",
+                "detections from an earlier stage (e.g. fruit-instances or truth-masks)",
+                "none: put a detection stage before it in the config",
+            )
+        return self.detections
+
+
+StageFn = Callable[..., FrameState]
+
+
+@dataclass(frozen=True, slots=True)
+class StageInfo:
+    name: str
+    kind: Literal["segment", "detect", "measure", "pick"]
+    description: str
+    fn: StageFn
+
+
+_STAGES: dict[str, StageInfo] = {}
+_STAGE_MODULES = (
+    # modules whose import registers further stages (optional: skipped while not present)
+    "pomona.segment.stages",
+    "pomona.measure.stages",
+    "pomona.depthsphere.stages",
+)
+_loaded = False
+
+
+def register_stage(
+    name: str, *, kind: Literal["segment", "detect", "measure", "pick"], description: str
+) -> Callable[[StageFn], StageFn]:
+    """Register ``fn(state, **params) -> state`` as the stage ``name``."""
+
+    def decorate(fn: StageFn) -> StageFn:
+        _STAGES[name] = StageInfo(name, kind, description, fn)
+        return fn
+
+    return decorate
+
+
+def stage_registry() -> dict[str, StageInfo]:
+    """All registered stages (importing the stage modules of the installed stages first)."""
+    global _loaded
+    if not _loaded:
+        _loaded = True
+        for module in _STAGE_MODULES:
+            try:
+                importlib.import_module(module)
+            except ModuleNotFoundError as exc:
+                if exc.name is None or not module.startswith(exc.name):
+                    raise
+    return dict(_STAGES)
+
+
+@register_stage(
+    "truth-masks",
+    kind="detect",
+    description="use the dataset's ground-truth instance masks as the detections",
+)
+def _truth_masks(state: FrameState) -> FrameState:
+    if state.sample is None:
+        raise InputError(
+            f"stage 'truth-masks' on frame '{state.frame.frame_id}'",
+            "a labelled dataset as input",
+            "a frame without ground truth",
+        )
+    truth = state.sample.truth
+    if truth.masks is None:
+        raise InputError(
+            f"stage 'truth-masks' on frame '{state.frame.frame_id}'",
+            "ground-truth instance masks",
+            "boxes only",
+        )
+    return state.replace(detections=truth)
+
+
+# -- running --------------------------------------------------------------------------------------
+class Pipeline:
+    """A configured chain of stages. ``Pipeline.from_config("rgbd-sizing").run(frame)``."""
+
+    def __init__(self, config: PipelineConfig) -> None:
+        registry = stage_registry()
+        self.config = config
+        self._stages = [(s, registry[s.name]) for s in config.stages]
+        for stage, info in self._stages:  # refuse unknown or missing parameters before any frame
+            try:
+                inspect.signature(info.fn).bind(None, **stage.params)
+            except TypeError as exc:
+                accepted = list(inspect.signature(info.fn).parameters)[1:]
+                raise InputError(
+                    f"pipeline '{config.name}' stage '{stage.name}' params",
+                    f"parameters among {accepted}",
+                    f"{dict(stage.params)} ({exc})",
+                ) from None
+
+    @classmethod
+    def from_config(cls, source: str | Path | Mapping[str, Any]) -> Pipeline:
+        return cls(PipelineConfig.load(source))
+
+    def run(self, item: RGBDFrame | LabeledFrame) -> SceneResult:
+        """Process one frame (or a labelled frame, whose truth stages such as ``truth-masks``
+        may use)."""
+        sample = item if isinstance(item, LabeledFrame) else None
+        frame = item.frame if isinstance(item, LabeledFrame) else item
+        if self.config.input in ("rgbd", "depth"):
+            frame.require_depth()
+        if self.config.input in ("rgbd", "color"):
+            frame.require_color()
+        state = FrameState(frame=frame, sample=sample)
+        timings: dict[str, float] = {}
+        for stage, info in self._stages:
+            started = time.perf_counter()
+            state = info.fn(state, **stage.params)
+            timings[stage.name] = 1000.0 * (time.perf_counter() - started)
+        detections = state.detections
+        return SceneResult(
+            frame_id=frame.frame_id,
+            fruits=state.fruits,
+            detections=None if detections is None else detections.without_masks(),
+            intrinsics=frame.intrinsics,
+            timestamp_s=frame.timestamp_s,
+            pipeline=self.config.name,
+            timings_ms=timings,
+            warnings=state.warnings,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class BatchOutcome:
+    """One frame of a batch: its result, or the error that stopped it."""
+
+    frame_id: str
+    result: SceneResult | None
+    error: str | None
+    item: LabeledFrame | RGBDFrame | None
+
+
+def run_batch(
+    pipeline: Pipeline,
+    items: Iterable[Callable[[], LabeledFrame | RGBDFrame]],
+    frame_ids: Iterable[str],
+) -> Iterator[BatchOutcome]:
+    """Run ``pipeline`` over lazily loaded frames; a frame that fails to load or to process is
+    reported as a :class:`BatchOutcome` with its error, and the batch goes on."""
+    for frame_id, load in zip(frame_ids, items, strict=True):
+        try:
+            item = load()
+            yield BatchOutcome(frame_id, pipeline.run(item), None, item)
+        except PomonaError as exc:
+            yield BatchOutcome(frame_id, None, str(exc), None)

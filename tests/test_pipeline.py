@@ -1,0 +1,132 @@
+"""Pipeline configs, the stage registry and batch runs that survive bad frames."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pomona.core import Detections, Fruit, LabeledFrame, RGBDFrame
+from pomona.errors import DataFileError, InputError
+from pomona.pipeline import (
+    FrameState,
+    Pipeline,
+    PipelineConfig,
+    builtin_configs,
+    register_stage,
+    run_batch,
+    stage_registry,
+)
+
+
+@register_stage("test-count", kind="measure", description="one Fruit per detection (tests only)")
+def _count(state: FrameState, *, tag: str = "x") -> FrameState:
+    detections = state.require_detections("test-count")
+    return state.replace(fruits=tuple(Fruit(i, method=tag) for i in range(len(detections))))
+
+
+def _sample(frame_id: str, n: int = 2) -> LabeledFrame:
+    masks = np.zeros((n, 20, 30), dtype=bool)
+    for i in range(n):
+        masks[i, 2:8, 3 + 10 * i : 9 + 10 * i] = True
+    depth = np.full((20, 30), 1.0, dtype=np.float32)
+    return LabeledFrame(RGBDFrame(None, depth, frame_id=frame_id), Detections.from_masks(masks))
+
+
+def test_builtin_configs_load_and_name_registered_stages() -> None:
+    configs = builtin_configs()
+    assert "rgbd-truth-masks" in configs
+    for name in configs:
+        config = PipelineConfig.load(name)
+        assert config.name == name
+        assert all(s.name in stage_registry() for s in config.stages)
+
+
+def test_config_from_files(tmp_path: Path) -> None:
+    yaml_file = tmp_path / "p.yaml"
+    yaml_file.write_text("name: p\ninput: depth\nstages:\n  - name: truth-masks\n")
+    toml_file = tmp_path / "p.toml"
+    toml_file.write_text('name = "p"\ninput = "depth"\n[[stages]]\nname = "truth-masks"\n')
+    assert PipelineConfig.load(yaml_file) == PipelineConfig.load(toml_file)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("name: p\nstages:\n  - name: no-such-stage\n", "registered stage"),
+        ("name: p\nstages: []\nbogus: 1\n", "bogus"),
+        ("name: p\ninput: sonar\nstages: []\n", "input"),
+        ("stages: []\n", "name"),
+    ],
+)
+def test_invalid_configs_are_refused(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        PipelineConfig.load(path)
+
+
+def test_unknown_config_name_and_missing_file() -> None:
+    with pytest.raises(InputError, match="built-in configs"):
+        PipelineConfig.load("no-such-config")
+    with pytest.raises(DataFileError, match="not found"):
+        PipelineConfig.load(Path("/nowhere/p.yaml"))
+
+
+def test_stage_params_are_checked_before_running() -> None:
+    config = {
+        "name": "p",
+        "input": "depth",
+        "stages": [{"name": "test-count", "params": {"tga": 1}}],
+    }
+    with pytest.raises(InputError, match="tag"):
+        Pipeline.from_config(config)
+
+
+def test_pipeline_runs_stages_in_order() -> None:
+    pipeline = Pipeline.from_config(
+        {
+            "name": "p",
+            "input": "depth",
+            "stages": [{"name": "truth-masks"}, {"name": "test-count", "params": {"tag": "t"}}],
+        }
+    )
+    result = pipeline.run(_sample("a", 3))
+    assert [f.method for f in result.fruits] == ["t", "t", "t"]
+    assert set(result.timings_ms) == {"truth-masks", "test-count"}
+    assert result.detections is not None
+    assert len(result.detections) == 3
+    assert result.pipeline == "p"
+
+
+def test_stage_without_detections_says_what_is_missing() -> None:
+    pipeline = Pipeline.from_config(
+        {"name": "p", "input": "depth", "stages": [{"name": "test-count"}]}
+    )
+    with pytest.raises(InputError, match="detection stage"):
+        pipeline.run(_sample("a"))
+
+
+def test_batch_reports_a_bad_frame_and_goes_on() -> None:
+    pipeline = Pipeline.from_config(
+        {"name": "p", "input": "rgbd", "stages": [{"name": "truth-masks"}, {"name": "test-count"}]}
+    )
+    good = _sample("good")
+    color = np.zeros((20, 30, 3), dtype=np.uint8)
+    good = LabeledFrame(RGBDFrame(color, good.frame.depth_m, frame_id="good"), good.truth)
+
+    def broken() -> LabeledFrame:
+        raise DataFileError("/data/broken.png", "cannot decode")
+
+    outcomes = list(
+        run_batch(
+            pipeline,
+            [lambda: good, broken, lambda: _sample("no-colour")],
+            ["good", "broken", "no-colour"],
+        )
+    )
+    assert [o.result is not None for o in outcomes] == [True, False, False]
+    assert "broken.png" in (outcomes[1].error or "")
+    assert "color" in (outcomes[2].error or "")
+    assert len(outcomes[0].result.fruits) == 2  # type: ignore[union-attr]
