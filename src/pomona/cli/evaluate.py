@@ -9,13 +9,14 @@ import typer
 
 from pomona.cli._console import kv_table, out, print_json, print_warning
 from pomona.cli.app import eval_app
+from pomona.errors import InputError
 
 
 @eval_app.command("detection")
 def detection(
     truth: Path = typer.Argument(..., help="Labelled dataset (any format pomona reads)."),
-    predictions: Path = typer.Argument(
-        ..., help="Predicted boxes as a dataset (COCO with scores, YOLO …)."
+    predictions: Path | None = typer.Argument(
+        None, help="Predicted boxes as a dataset (COCO with scores, YOLO …)."
     ),
     iou: float = typer.Option(0.5, min=0.0, max=1.0, help="IoU needed for a match."),
     score_threshold: float | None = typer.Option(
@@ -35,6 +36,12 @@ def detection(
     from pomona.evaluate import summarize_detections
     from pomona.io.datasets import open_dataset
 
+    if predictions is None:
+        raise InputError(
+            "pomona eval detection",
+            "PREDICTIONS, a dataset of predicted boxes (running a detector model is issue 9)",
+            "no predictions",
+        )
     truth_ds = open_dataset(truth, format=truth_format)
     pred_ds = open_dataset(predictions, format=pred_format)
     pred_index = {fid: i for i, fid in enumerate(pred_ds.frame_ids)}
