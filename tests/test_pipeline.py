@@ -130,3 +130,33 @@ def test_batch_reports_a_bad_frame_and_goes_on() -> None:
     assert "broken.png" in (outcomes[1].error or "")
     assert "color" in (outcomes[2].error or "")
     assert len(outcomes[0].result.fruits) == 2  # type: ignore[union-attr]
+
+
+@register_stage(
+    "test-stereo", kind="detect", description="records the pair's baseline (tests only)"
+)
+def _stereo_probe(state: FrameState) -> FrameState:
+    assert state.stereo is not None
+    return state.replace(warnings=(f"baseline {state.stereo.rig.baseline_m:.3f}",))
+
+
+def test_stereo_pipelines_take_pairs_and_only_pairs() -> None:
+    from pomona.core import CameraIntrinsics, StereoFrame, StereoRig
+
+    camera = CameraIntrinsics(fx=100.0, fy=100.0, cx=14.5, cy=9.5, width=30, height=20)
+    image = np.zeros((20, 30, 3), dtype=np.uint8)
+    pair = StereoFrame(image, image, StereoRig.parallel(camera, baseline_m=0.2), frame_id="pair")
+    pipeline = Pipeline.from_config(
+        {"name": "s", "input": "stereo", "stages": [{"name": "test-stereo"}]}
+    )
+    result = pipeline.run(pair)
+    assert result.frame_id == "pair"
+    assert result.warnings == ("baseline 0.200",)
+    assert result.intrinsics == camera
+    with pytest.raises(InputError, match="a stereo pair"):
+        pipeline.run(_sample("a"))
+    rgbd = Pipeline.from_config(
+        {"name": "d", "input": "depth", "stages": [{"name": "truth-masks"}]}
+    )
+    with pytest.raises(InputError, match="depth frame"):
+        rgbd.run(pair)

@@ -38,7 +38,7 @@ import yaml
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from pomona.core import Detections, Fruit, LabeledFrame, RGBDFrame, SceneResult
+from pomona.core import Detections, Fruit, LabeledFrame, RGBDFrame, SceneResult, StereoFrame
 from pomona.errors import DataFileError, InputError, PomonaError
 
 
@@ -57,7 +57,7 @@ class PipelineConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     name: str
     description: str = ""
-    input: Literal["rgbd", "depth", "color"] = "rgbd"
+    input: Literal["rgbd", "depth", "color", "stereo"] = "rgbd"
     stages: tuple[StageConfig, ...]
 
     @classmethod
@@ -127,7 +127,8 @@ class FrameState:
     """What the stages know about one frame so far.
 
     Attributes:
-        frame: the input frame.
+        frame: the input frame (for a stereo pair: the left image, with the left camera).
+        stereo: the stereo pair, when the pipeline's input is ``stereo``.
         sample: the frame with ground truth, when the input is a labelled dataset.
         labels: semantic label map (H, W) from a segmentation stage (ids into ``label_names``).
         label_names: names of the label ids.
@@ -138,6 +139,7 @@ class FrameState:
     """
 
     frame: RGBDFrame
+    stereo: StereoFrame | None = None
     sample: LabeledFrame | None = None
     labels: NDArray[np.int32] | None = None
     label_names: tuple[str, ...] = ()
@@ -229,6 +231,16 @@ def _truth_masks(state: FrameState) -> FrameState:
 
 
 # -- running --------------------------------------------------------------------------------------
+def frame_of(item: RGBDFrame | LabeledFrame | StereoFrame) -> RGBDFrame:
+    """The image frame of a pipeline input: the frame itself, a labelled frame's frame, or a
+    stereo pair's left image with the left camera."""
+    if isinstance(item, StereoFrame):
+        return RGBDFrame(
+            item.left_rgb, None, item.rig.left, timestamp_s=item.timestamp_s, frame_id=item.frame_id
+        )
+    return item.frame if isinstance(item, LabeledFrame) else item
+
+
 class Pipeline:
     """A configured chain of stages. ``Pipeline.from_config("rgbd-sizing").run(frame)``."""
 
@@ -251,16 +263,23 @@ class Pipeline:
     def from_config(cls, source: str | Path | Mapping[str, Any]) -> Pipeline:
         return cls(PipelineConfig.load(source))
 
-    def run(self, item: RGBDFrame | LabeledFrame) -> SceneResult:
+    def run(self, item: RGBDFrame | LabeledFrame | StereoFrame) -> SceneResult:
         """Process one frame (or a labelled frame, whose truth stages such as ``truth-masks``
-        may use)."""
+        may use, or a stereo pair for ``input: stereo`` pipelines)."""
+        stereo = item if isinstance(item, StereoFrame) else None
+        if (stereo is None) == (self.config.input == "stereo"):
+            raise InputError(
+                f"pipeline '{self.config.name}' input",
+                "a stereo pair" if stereo is None else f"an {self.config.input} frame",
+                type(item).__name__,
+            )
         sample = item if isinstance(item, LabeledFrame) else None
-        frame = item.frame if isinstance(item, LabeledFrame) else item
+        frame = frame_of(item)
         if self.config.input in ("rgbd", "depth"):
             frame.require_depth()
         if self.config.input in ("rgbd", "color"):
             frame.require_color()
-        state = FrameState(frame=frame, sample=sample)
+        state = FrameState(frame=frame, stereo=stereo, sample=sample)
         timings: dict[str, float] = {}
         for stage, info in self._stages:
             started = time.perf_counter()
@@ -286,12 +305,12 @@ class BatchOutcome:
     frame_id: str
     result: SceneResult | None
     error: str | None
-    item: LabeledFrame | RGBDFrame | None
+    item: LabeledFrame | RGBDFrame | StereoFrame | None
 
 
 def run_batch(
     pipeline: Pipeline,
-    items: Iterable[Callable[[], LabeledFrame | RGBDFrame]],
+    items: Iterable[Callable[[], LabeledFrame | RGBDFrame | StereoFrame]],
     frame_ids: Iterable[str],
 ) -> Iterator[BatchOutcome]:
     """Run ``pipeline`` over lazily loaded frames; a frame that fails to load or to process is

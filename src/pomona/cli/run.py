@@ -56,7 +56,7 @@ def run(
     others are processed; results.json, fruits.csv, overlays/ and plots/ go to --out."""
     from pomona.core import results_to_csv, results_to_json
     from pomona.io import open_dataset, read_color, read_depth, write_color
-    from pomona.pipeline import Pipeline, builtin_configs, run_batch
+    from pomona.pipeline import Pipeline, builtin_configs, frame_of, run_batch
     from pomona.report import draw_overlay, plot_size_distribution
 
     pipeline = Pipeline.from_config(config if config in builtin_configs() else Path(config))
@@ -115,7 +115,7 @@ def run(
                 continue
             results.append(outcome.result)
             item = outcome.item
-            frame = item.frame if isinstance(item, LabeledFrame) else item
+            frame = None if item is None else frame_of(item)
             if isinstance(item, LabeledFrame):
                 _collect_truth_sizes(item, truth)
             if overlays and frame is not None:
