@@ -34,6 +34,17 @@ class SphereFit:
     n_points: int
 
 
+def _finite_points(points_m: ArrayLike) -> NDArray[np.float64]:
+    """The finite rows of an (N, 3) array; at least 4 of them, else an InputError."""
+    pts = np.asarray(points_m, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputError("points_m", "array of shape (N, 3)", describe_array(pts))
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if pts.shape[0] < 4:
+        raise InputError("points_m", "at least 4 finite points", f"{pts.shape[0]} points")
+    return pts
+
+
 def fit_sphere(points_m: ArrayLike, *, iterations: int = 10) -> SphereFit:
     """Fit a sphere to (N, 3) points (N >= 4, not coplanar); NaN rows are ignored.
 
@@ -41,12 +52,7 @@ def fit_sphere(points_m: ArrayLike, *, iterations: int = 10) -> SphereFit:
         points_m: (N, 3) surface points in metres.
         iterations: Gauss–Newton refinements of the geometric residual after the algebraic fit.
     """
-    pts = np.asarray(points_m, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise InputError("points_m", "array of shape (N, 3)", describe_array(pts))
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    if pts.shape[0] < 4:
-        raise InputError("points_m", "at least 4 finite points", f"{pts.shape[0]} points")
+    pts = _finite_points(points_m)
     origin = pts.mean(axis=0)
     q = pts - origin  # centring keeps the normal equations well conditioned
     A = np.c_[2.0 * q, np.ones(len(q))]
@@ -98,12 +104,7 @@ def fit_sphere_robust(
         hypotheses: number of random 4-point samples (seeded: the result is deterministic).
         seed: seed of the sampler.
     """
-    pts = np.asarray(points_m, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise InputError("points_m", "array of shape (N, 3)", describe_array(pts))
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    if pts.shape[0] < 4:
-        raise InputError("points_m", "at least 4 finite points", f"{pts.shape[0]} points")
+    pts = _finite_points(points_m)
     origin = pts.mean(axis=0)
     q = pts - origin
     rng = np.random.default_rng(seed)
