@@ -123,3 +123,16 @@ def test_malformed_label_line_names_file_and_line(
 def test_usage_error_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, _ = _run(capsys, "no-such-command")
     assert code == 2
+
+
+def test_typer_exit_code_reaches_the_shell(capsys: pytest.CaptureFixture[str]) -> None:
+    import typer
+
+    from pomona.cli.app import bench_app
+
+    @bench_app.command("exit-three-for-test")
+    def _exit_three() -> None:
+        raise typer.Exit(code=3)
+
+    code, _, _ = _run(capsys, "bench", "exit-three-for-test")
+    assert code == 3

@@ -19,7 +19,8 @@ def main(argv: list[str] | None = None) -> int:
     from pomona.cli._console import print_error
 
     try:
-        app(args=argv, prog_name="pomona", standalone_mode=False)
+        # with standalone_mode=False, click returns the code of a ``typer.Exit`` instead of exiting
+        status = app(args=argv, prog_name="pomona", standalone_mode=False)
     except PomonaError as exc:
         print_error(str(exc))
         return 1
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
             print_error("aborted")
             return 1
         raise
-    return 0
+    return status if isinstance(status, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

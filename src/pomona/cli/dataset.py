@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from pomona.cli._console import kv_table, out, print_json, progress_bar, table
+from pomona.cli._console import (
+    kv_table,
+    out,
+    print_error,
+    print_json,
+    print_warning,
+    progress_bar,
+    table,
+)
 from pomona.cli.app import dataset_app
 
 FORMAT_HELP = "Dataset format (detected when omitted): yolo, coco, pomona, voc, ak-apple-rgbd."
@@ -77,13 +86,18 @@ def convert(
     overwrite: bool = typer.Option(False, help="Write into a non-empty output folder."),
     json_: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
-    """Convert a dataset (YOLO ↔ COCO ↔ VOC ↔ pomona); images are copied, not re-encoded."""
-    from pomona.io.datasets import convert_dataset
+    """Convert a dataset (YOLO ↔ COCO ↔ VOC ↔ pomona); images are copied, not re-encoded.
+
+    A frame that cannot be read or written (malformed label file, unreadable image) is left out
+    and its error printed on stderr; every other frame is written, then the command exits with
+    status 1 (``--json``: the summary's ``failed`` lists them)."""
+    from pomona.io.datasets import DatasetWarning, convert_dataset
 
     options: dict[str, Any] = {"overwrite": overwrite}
     if task is not None:
         options["task"] = task
-    with progress_bar() as progress:
+    with progress_bar() as progress, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DatasetWarning)
         job = progress.add_task(f"converting to {to}", total=None)
         summary = convert_dataset(
             src,
@@ -97,10 +111,26 @@ def convert(
         )
     if json_:
         print_json(summary)
-        return
-    out.print(
-        kv_table(
-            "converted",
-            {k: v for k, v in summary.items() if not isinstance(v, dict) and k != "files"},
+    else:
+        out.print(
+            kv_table(
+                "converted",
+                {
+                    k: (len(v) if k == "failed" else v)
+                    for k, v in summary.items()
+                    if not isinstance(v, dict) and k != "files"
+                },
+            )
         )
-    )
+    failed = summary.get("failed") or []
+    as_errors = {f"frame '{f['frame_id']}' not written: {f['error']}" for f in failed}
+    for warning in caught:
+        if str(warning.message) not in as_errors:
+            print_warning(str(warning.message))
+    for failure in failed:
+        print_error(f"frame '{failure['frame_id']}' not written: {failure['error']}")
+    if failed:
+        print_error(f"{len(failed)} of {summary['frames_read']} frames not written; see above")
+        # SystemExit, not typer.Exit: pomona.cli.main runs typer with standalone_mode=False,
+        # where click returns typer.Exit's code instead of raising it, and main() returns 0
+        raise SystemExit(1)

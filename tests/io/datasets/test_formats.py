@@ -77,7 +77,10 @@ def test_yolo_empty_and_missing_label_files_mean_no_objects(tmp_path: Path):
     ("line", "problem"),
     [
         ("0 0.5 0.5 0.2", "got 4 values"),
-        ("0 0.5 0.5 0.2 0.2 0.3", "got 6 values"),
+        ("0 0.5 0.5 0.2 0.2 0.3", "line 3 ends in a confidence .* but line 1 does not"),
+        ("0 0.5 0.5", "got 3 values"),
+        ("0 0.5 0.5 0.2 0.2 1.5", "confidence 1.5 .* is outside \\[0, 1\\]"),
+        ("0 0.5 0.5 0.2 0.2 -0.1", "confidence -0.1 .* is outside \\[0, 1\\]"),
         ("0 0.5 abc 0.2 0.2", "'abc' is not a number"),
         ("0 0.5 0.5 1.2 0.2", "outside \\[0, 1\\]"),
         ("0 -0.1 0.5 0.2 0.2", "outside \\[0, 1\\]"),
@@ -93,6 +96,37 @@ def test_yolo_malformed_line_names_file_and_line(tmp_path: Path, line: str, prob
         ds[0]
     assert info.value.path == root / "labels" / "a.txt"
     assert "a.txt" in str(info.value)
+
+
+def test_yolo_prediction_lines_with_confidence(tmp_path: Path):
+    # detect: 'class cx cy w h conf' (6 values) -> scores; the box is read as without it
+    root = _yolo(tmp_path / "d", {"a": "0 0.5 0.5 0.5 0.4 0.25\n0 0.1 0.2 0.2 0.4 1\n", "b": ""})
+    ds = open_dataset(root, class_names=["apple"])
+    assert ds.task == "detect"
+    t = ds.truth(0)
+    np.testing.assert_allclose(t.xyxy_px[0], [4.5, 2.5, 14.5, 6.5], atol=1e-12)
+    np.testing.assert_array_equal(t.scores, [0.25, 1.0])
+    assert len(ds.truth(1)) == 0
+    # obb: 'class x1 y1 ... x4 y4 conf' (10 values)
+    root = _yolo(tmp_path / "o", {"a": "0 0.25 0 0.75 0 0.75 1 0.25 1 0.5\n"})
+    ds = open_dataset(root, class_names=["apple"])
+    assert ds.task == "obb"
+    t = ds.truth(0)
+    np.testing.assert_allclose(t.obb_px[0], [9.5, 4.5, 10.0, 10.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(t.scores, [0.5])
+    # segment: a 3-point polygon plus conf (8 values)
+    root = _yolo(tmp_path / "s", {"a": "0 0.1 0.1 0.2 0.1 0.2 0.2 0.75\n"})
+    ds = open_dataset(root, class_names=["apple"])
+    assert ds.task == "segment"
+    t = ds.truth(0)
+    np.testing.assert_array_equal(t.scores, [0.75])
+    np.testing.assert_allclose(t.xyxy_px[0], [1.5, 0.5, 3.5, 1.5], atol=1e-12)
+    # a box with a confidence in a segment dataset is still a box line
+    root = _yolo(
+        tmp_path / "m", {"a": "0 0.1 0.1 0.2 0.1 0.2 0.2 0.75\n", "b": "0 .5 .5 .1 .1 .9\n"}
+    )
+    with pytest.raises(DataFileError, match=r"b.txt: object 1: a box line in a 'segment'"):
+        open_dataset(root, class_names=["apple"]).truth(1)
 
 
 def test_yolo_tolerance_and_lenient_forms(tmp_path: Path):

@@ -236,7 +236,18 @@ def test_class_names_remap_by_name(tmp_path: Path, frames):
     for got, want in _by_id(ds, frames):
         assert got.truth.class_labels == want.truth.class_labels
     with pytest.raises(InputError, match="class"):
-        write_dataset(frames, tmp_path / "y2", format="yolo", class_names=["apple"])
+        write_dataset(frames, tmp_path / "y2", format="yolo", class_names=["apple"], strict=True)
+    # not strict: the frames with a 'pear' fail (listed, with a warning), the others are written
+    with pytest.warns(DatasetWarning, match="not written"):
+        summary = write_dataset(frames, tmp_path / "y3", format="yolo", class_names=["apple"])
+    pears = [f.frame_id for f in frames if "pear" in f.truth.class_labels]
+    assert pears
+    assert [f["frame_id"] for f in summary["failed"]] == pears
+    assert all("'pear'" in f["error"] for f in summary["failed"])
+    assert summary["frames"] == len(frames) - len(pears)
+    assert sorted(open_dataset(tmp_path / "y3").frame_ids) == sorted(
+        f.frame_id for f in frames if f.frame_id not in pears
+    )
 
 
 def test_copy_images_false_references_the_source(tmp_path: Path, frames):

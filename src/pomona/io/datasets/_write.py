@@ -1,13 +1,25 @@
 """What the format writers consume: one :class:`WriteItem` per frame (built from a
 :class:`~pomona.core.LabeledFrame` or lazily from a :class:`~pomona.io.datasets.Dataset` without
-decoding its images), and a :class:`WriteContext` that maps class names and puts image files."""
+decoding its images), and a :class:`WriteContext` that maps class names and puts image files.
+
+A format writer is a :class:`FrameWriter`: ``write(item)`` puts one frame's files and, as its
+last step, records the frame in the writer's own state; ``finish()`` writes the annotation
+file(s). :func:`write_items` drives one over the items, each frame under
+:meth:`WriteContext.guard`: a frame that raises a :class:`~pomona.errors.PomonaError` (a malformed
+label file, an unreadable image or depth map, an unknown class) is listed in the summary's
+``"failed"`` with a :class:`~pomona.io.datasets.DatasetWarning`, the files already written for it
+are removed and the context's counters and class names are restored, so the annotations hold no
+half-written entry; the other frames are written. ``strict=True`` re-raises instead. The same
+guard wraps the building of each item (where a dataset's labels and image headers are read).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,7 +30,7 @@ from pomona.core.frames import RGBDFrame
 from pomona.core.labeled import LabeledFrame
 from pomona.core.results import Fruit
 from pomona.core.transform import Transform
-from pomona.errors import InputError
+from pomona.errors import InputError, PomonaError
 from pomona.io._paths import COLOR_IMAGE_SUFFIXES
 from pomona.io.datasets._common import copy_file, image_size_hw, warn
 from pomona.io.images import write_color
@@ -100,6 +112,7 @@ class WriteContext:
         class_names: Sequence[str] | None,
         copy_images: bool,
         image_format: str,
+        strict: bool = False,
     ) -> None:
         self.out = out
         self.fixed_names = class_names is not None
@@ -116,7 +129,59 @@ class WriteContext:
         self.images_encoded = 0
         self.images_referenced = 0
         self.skipped: list[str] = []
+        self.failed: list[dict[str, str]] = []
         self.files: list[str] = []
+        self.strict = strict
+        self._written: list[Path] | None = None  # files put for the frame being written
+
+    @contextmanager
+    def guard(self, frame_id: str) -> Iterator[None]:
+        """Run one frame's work; a :class:`~pomona.errors.PomonaError` inside fails only that
+        frame (see the module docstring) unless ``strict``. Files put through :meth:`track`
+        while inside are removed when the frame fails."""
+        state = (
+            self.frames,
+            self.objects,
+            self.images_copied,
+            self.images_encoded,
+            self.images_referenced,
+            len(self.class_names),
+            len(self.skipped),
+            len(self.files),
+        )
+        outer, self._written = self._written, []
+        try:
+            yield
+        except PomonaError as err:
+            if self.strict:
+                raise
+            for path in reversed(self._written):
+                path.unlink(missing_ok=True)
+            (
+                self.frames,
+                self.objects,
+                self.images_copied,
+                self.images_encoded,
+                self.images_referenced,
+                n_names,
+                n_skipped,
+                n_files,
+            ) = state
+            del self.class_names[n_names:], self.skipped[n_skipped:], self.files[n_files:]
+            self.fail(frame_id, err)
+        finally:
+            self._written = outer
+
+    def fail(self, frame_id: str, err: BaseException) -> None:
+        """List a frame as not written because of ``err`` (with a warning)."""
+        self.failed.append({"frame_id": frame_id, "error": str(err)})
+        warn(f"frame '{frame_id}' not written: {err}")
+
+    def track(self, path: Path) -> Path:
+        """Note a file written for the current frame (removed if the frame fails); returns it."""
+        if self._written is not None:
+            self._written.append(path)
+        return path
 
     def class_ids(self, det: Detections, frame_id: str) -> NDArray[np.int64]:
         """The detections' class ids re-indexed into the target class names (by name). Without
@@ -164,14 +229,14 @@ class WriteContext:
                 return src.resolve()
             if src.suffix.lower() in COLOR_IMAGE_SUFFIXES and image_size_hw(src) == item.shape_hw:
                 dst = stem.with_name(stem.name + src.suffix.lower())
-                copy_file(src, dst)
+                copy_file(src, self.track(dst))
                 self.images_copied += 1
                 return dst
         color = item.frame().color_rgb
         if color is None:
             return None
         dst = stem.with_name(stem.name + self.image_ext)
-        write_color(dst, color)
+        write_color(self.track(dst), color)
         self.images_encoded += 1
         return dst
 
@@ -186,6 +251,27 @@ class WriteContext:
             "images_encoded": self.images_encoded,
             "images_referenced": self.images_referenced,
             "skipped": list(self.skipped),
+            "failed": [dict(f) for f in self.failed],
             "files": list(self.files),
             **dict(extra or {}),
         }
+
+
+class FrameWriter(Protocol):
+    """One format's writer (see the module docstring)."""
+
+    def write(self, item: WriteItem) -> None:
+        """Put one frame's files, then record it (the last step, so a failure records nothing)."""
+
+    def finish(self) -> dict[str, Any]:
+        """Write the annotation file(s); returns the format's summary entries."""
+
+
+def write_items(
+    items: Iterable[WriteItem], ctx: WriteContext, writer: FrameWriter
+) -> dict[str, Any]:
+    """Write every item with ``writer``, each under :meth:`WriteContext.guard`, then finish."""
+    for item in items:
+        with ctx.guard(item.frame_id):
+            writer.write(item)
+    return writer.finish()

@@ -71,7 +71,7 @@ from pomona.io.datasets._common import (
     snap,
     split_order,
 )
-from pomona.io.datasets._write import WriteContext, WriteItem
+from pomona.io.datasets._write import WriteContext, WriteItem, write_items
 from pomona.io.datasets.base import Dataset
 from pomona.io.depth import write_depth, write_ir
 from pomona.io.images import read_label_map, write_label_map
@@ -571,17 +571,32 @@ def write_coco(
     pomona, ``depth/`` and ``ir/``)."""
     if depth_encoding not in ("png16", "npy"):
         raise InputError("depth_encoding", "'png16' or 'npy'", repr(depth_encoding))
-    extensions = extensions or pomona
-    per_split: dict[str | None, dict[str, list[dict[str, Any]]]] = {}
-    for item in items:
-        if not pomona and "color" not in item.channels:
+    return write_items(items, ctx, _CocoWriter(ctx, pomona, extensions or pomona, depth_encoding))
+
+
+class _CocoWriter:
+    def __init__(
+        self, ctx: WriteContext, pomona: bool, extensions: bool, depth_encoding: str
+    ) -> None:
+        self.ctx = ctx
+        self.pomona = pomona
+        self.extensions = extensions
+        self.depth_encoding = depth_encoding
+        self.per_split: dict[str | None, dict[str, list[dict[str, Any]]]] = {}
+
+    def write(self, item: WriteItem) -> None:
+        ctx, extensions = self.ctx, self.extensions
+        if not self.pomona and "color" not in item.channels:
             ctx.skip(
                 item, "COCO needs a colour image and the frame has none (write format='pomona')"
             )
-            continue
+            return
         base = ctx.split_dir(item.split)
-        doc = per_split.setdefault(item.split, {"images": [], "annotations": []})
+        empty: dict[str, list[dict[str, Any]]] = {"images": [], "annotations": []}
+        doc = self.per_split.get(item.split, empty)
         image_id = len(doc["images"]) + 1
+        ids = ctx.class_ids(item.truth, item.frame_id)
+        annotations = _annotations(item, ids, image_id, len(doc["annotations"]) + 1, extensions)
         color = ctx.put_color(item, base / "images" / item.rel_id)
         record: dict[str, Any] = {
             "id": image_id,
@@ -598,37 +613,40 @@ def write_coco(
             if item.camera_pose is not None:
                 record["camera_pose"] = item.camera_pose.to_dict()
             record["pomona_truth"] = _truth_spec(item.truth, item.frame_id)
-        if pomona:
-            record.update(_put_files(item, base, depth_encoding))
+        if self.pomona:
+            record.update(_put_files(item, base, self.depth_encoding, ctx))
         if item.timestamp_s is not None and extensions:
             record["date_captured"] = datetime.fromtimestamp(item.timestamp_s, UTC).isoformat()
+        # recorded last, once every file of the frame is in place: no half-written entry
+        self.per_split.setdefault(item.split, doc)
         doc["images"].append(record)
-        ids = ctx.class_ids(item.truth, item.frame_id)
-        doc["annotations"].extend(
-            _annotations(item, ids, image_id, len(doc["annotations"]) + 1, extensions)
-        )
+        doc["annotations"].extend(annotations)
         ctx.frames += 1
         ctx.objects += len(item.truth)
-    categories = [
-        {"id": k + 1, "name": n, "supercategory": ""} for k, n in enumerate(ctx.class_names)
-    ]
-    if not per_split:
-        per_split[None] = {"images": [], "annotations": []}
-    for split, doc in per_split.items():
-        base = ctx.split_dir(split)
-        data: dict[str, Any] = {
-            "info": {"description": f"written by pomona ({'pomona' if pomona else 'coco'} format)"},
-            "licenses": [],
-            "images": doc["images"],
-            "annotations": doc["annotations"],
-            "categories": categories,
-        }
-        if extensions:
-            data["pomona"] = {"schema_version": POMONA_SCHEMA_VERSION}
-        path = base / "annotations.json"
-        write_text(path, json.dumps(data, allow_nan=False, separators=(",", ":")))
-        ctx.files.append(str(path))
-    return {"extensions": extensions}
+
+    def finish(self) -> dict[str, Any]:
+        ctx, per_split = self.ctx, self.per_split
+        categories = [
+            {"id": k + 1, "name": n, "supercategory": ""} for k, n in enumerate(ctx.class_names)
+        ]
+        if not per_split:
+            per_split[None] = {"images": [], "annotations": []}
+        kind = "pomona" if self.pomona else "coco"
+        for split, doc in per_split.items():
+            base = ctx.split_dir(split)
+            data: dict[str, Any] = {
+                "info": {"description": f"written by pomona ({kind} format)"},
+                "licenses": [],
+                "images": doc["images"],
+                "annotations": doc["annotations"],
+                "categories": categories,
+            }
+            if self.extensions:
+                data["pomona"] = {"schema_version": POMONA_SCHEMA_VERSION}
+            path = base / "annotations.json"
+            write_text(path, json.dumps(data, allow_nan=False, separators=(",", ":")))
+            ctx.files.append(str(path))
+        return {"extensions": self.extensions}
 
 
 def _box_of(ann: Mapping[str, Any]) -> list[float]:
@@ -705,20 +723,22 @@ def _annotations(
     return out
 
 
-def _put_files(item: WriteItem, base: Path, depth_encoding: str) -> dict[str, Any]:
+def _put_files(
+    item: WriteItem, base: Path, depth_encoding: str, ctx: WriteContext
+) -> dict[str, Any]:
     record: dict[str, Any] = {}
     if "depth" in item.channels:
         ext = ".png" if depth_encoding == "png16" else ".npy"
         record["depth_file"] = _put_file(
-            item, base, "depth", (ext,), lambda stem: _write_depth(item, stem, ext)
+            item, base, "depth", (ext,), lambda stem: _write_depth(item, stem, ext), ctx
         )
     if "ir" in item.channels:
         record["ir_file"] = _put_file(
-            item, base, "ir", (".png", ".npy"), lambda stem: _write_ir(item, stem)
+            item, base, "ir", (".png", ".npy"), lambda stem: _write_ir(item, stem), ctx
         )
     if "semantic" in item.channels:
         record["semantic_file"] = _put_file(
-            item, base, "semantic", (".png", ".npy"), lambda stem: _write_semantic(item, stem)
+            item, base, "semantic", (".png", ".npy"), lambda stem: _write_semantic(item, stem), ctx
         )
         record["semantic_names"] = list(item.semantic_names or SEMANTIC_CLASSES)
     return record
@@ -730,6 +750,7 @@ def _put_file(
     role: str,
     copy_suffixes: tuple[str, ...],
     write: Callable[[Path], Path],
+    ctx: WriteContext,
 ) -> str:
     """Put the frame's ``role`` file into ``<base>/<role>/`` and return its path relative to
     ``base``: the source file copied byte for byte when it comes from a pomona dataset and has one
@@ -738,9 +759,9 @@ def _put_file(
     stem = base / role / item.rel_id
     if item.depth_copyable and src is not None and src.suffix.lower() in copy_suffixes:
         dst = stem.with_name(stem.name + src.suffix.lower())
-        copy_file(src, dst)
+        copy_file(src, ctx.track(dst))
     else:
-        dst = write(stem)
+        dst = ctx.track(write(stem))
     return dst.relative_to(base).as_posix()
 
 

@@ -43,7 +43,7 @@ from pomona.io.datasets._common import (
     snap,
     split_order,
 )
-from pomona.io.datasets._write import WriteContext, WriteItem
+from pomona.io.datasets._write import WriteContext, WriteItem, write_items
 from pomona.io.datasets.base import Dataset
 
 __all__ = ["VocDataset", "VocObject", "looks_like_voc", "parse_voc_xml", "write_voc"]
@@ -297,28 +297,41 @@ class VocDataset(Dataset):
 # -- writing ---------------------------------------------------------------------------------------
 def write_voc(items: Iterable[WriteItem], ctx: WriteContext) -> dict[str, Any]:
     """Write ``Annotations/``, ``JPEGImages/``, ``classes.txt`` and ``ImageSets/Main/``."""
-    split_lists: dict[str, list[str]] = {}
-    for item in items:
+    return write_items(items, ctx, _VocWriter(ctx))
+
+
+class _VocWriter:
+    def __init__(self, ctx: WriteContext) -> None:
+        self.ctx = ctx
+        self.split_lists: dict[str, list[str]] = {}
+
+    def write(self, item: WriteItem) -> None:
+        ctx = self.ctx
         if "color" not in item.channels:
             ctx.skip(item, "VOC needs a colour image and the frame has none")
-            continue
+            return
+        ids = ctx.class_ids(item.truth, item.frame_id)
         image = ctx.put_color(item, ctx.out / "JPEGImages" / item.frame_id)
         assert image is not None
-        ids = ctx.class_ids(item.truth, item.frame_id)
         xml = _xml_text(item, ids, image, ctx)
-        write_text(ctx.out / "Annotations" / f"{item.frame_id}.xml", xml)
+        write_text(ctx.track(ctx.out / "Annotations" / f"{item.frame_id}.xml"), xml)
+        # recorded last: a frame that failed above is in no split list
         if item.split:
-            split_lists.setdefault(item.split, []).append(item.frame_id)
+            self.split_lists.setdefault(item.split, []).append(item.frame_id)
         ctx.frames += 1
         ctx.objects += len(item.truth)
-    path = ctx.out / "classes.txt"
-    write_text(path, "".join(f"{n}\n" for n in ctx.class_names))
-    ctx.files.append(str(path))
-    for split, ids_list in split_lists.items():
-        write_text(
-            ctx.out / "ImageSets" / "Main" / f"{split}.txt", "".join(f"{i}\n" for i in ids_list)
-        )
-    return {}
+
+    def finish(self) -> dict[str, Any]:
+        ctx = self.ctx
+        path = ctx.out / "classes.txt"
+        write_text(path, "".join(f"{n}\n" for n in ctx.class_names))
+        ctx.files.append(str(path))
+        for split, ids_list in self.split_lists.items():
+            write_text(
+                ctx.out / "ImageSets" / "Main" / f"{split}.txt",
+                "".join(f"{i}\n" for i in ids_list),
+            )
+        return {}
 
 
 def _xml_text(item: WriteItem, ids: Any, image: Path, ctx: WriteContext) -> str:

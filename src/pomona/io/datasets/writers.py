@@ -9,6 +9,14 @@ Frames without a colour image: the pomona format writes them (depth, IR, labels;
 is null); YOLO, COCO and VOC need a colour image, so such frames are skipped with a
 :class:`~pomona.io.datasets.DatasetWarning` and listed in the summary's ``"skipped"``.
 
+Bad input never loses the other frames: a frame whose label file is malformed or whose image or
+depth map cannot be read (any :class:`~pomona.errors.PomonaError`) is left out with a
+:class:`~pomona.io.datasets.DatasetWarning`, listed in the summary's ``"failed"`` with the error
+(which names the file and the problem), and leaves no file or annotation entry behind; the other
+frames and the annotation files are written. One guard does this for every format
+(:meth:`~pomona.io.datasets._write.WriteContext.guard`, around building each item and around
+each format writer's ``write``); ``strict=True`` raises the first error instead.
+
 Splits: a frame whose ``source["split"]`` is set (as datasets with splits give) is written under
 ``<out>/<split>/`` (YOLO, COCO, pomona) or listed in ``ImageSets/Main/<split>.txt`` (VOC), so a
 dataset with train/valid splits converts into one with the same splits and frame ids.
@@ -20,7 +28,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 from pomona.core.labeled import LabeledFrame
-from pomona.errors import DataFileError, InputError
+from pomona.errors import DataFileError, InputError, PomonaError
 from pomona.io._paths import StrPath, as_path
 from pomona.io.datasets._write import WriteContext, WriteItem
 from pomona.io.datasets.base import Dataset, normalize_format, open_dataset
@@ -35,41 +43,71 @@ def _loader(dataset: Dataset, i: int) -> Callable[[], LabeledFrame]:
     return lambda: dataset[i]
 
 
-def _items_of(dataset: Dataset) -> Iterator[WriteItem]:
-    for i in range(len(dataset)):
-        entry = dataset._entry(i)
-        shape = dataset.image_size_hw(i)
-        yield WriteItem(
-            frame_id=entry.frame_id,
-            split=entry.split,
-            truth=dataset._truth(entry, shape, masks=True),
-            fruits=dataset._fruits(entry),
-            shape_hw=shape,
-            intrinsics=dataset._intrinsics(entry, shape),
-            timestamp_s=dataset._timestamp(entry),
-            channels=frozenset(c for c in dataset._channels(entry) if c != "masks"),
-            files={r: p for r, p in entry.files.items() if r in _COPYABLE_ROLES},
-            load=_loader(dataset, i),
-            depth_copyable=dataset.format == "pomona",
-            semantic_names=dataset._semantic_names(entry),
-            camera_pose=dataset._camera_pose(entry),
-        )
+def _item_of(dataset: Dataset, i: int) -> WriteItem:
+    """Frame ``i`` as a write item: reads its labels and image header (not its pixels)."""
+    entry = dataset._entry(i)
+    shape = dataset.image_size_hw(i)
+    return WriteItem(
+        frame_id=entry.frame_id,
+        split=entry.split,
+        truth=dataset._truth(entry, shape, masks=True),
+        fruits=dataset._fruits(entry),
+        shape_hw=shape,
+        intrinsics=dataset._intrinsics(entry, shape),
+        timestamp_s=dataset._timestamp(entry),
+        channels=frozenset(c for c in dataset._channels(entry) if c != "masks"),
+        files={r: p for r, p in entry.files.items() if r in _COPYABLE_ROLES},
+        load=_loader(dataset, i),
+        depth_copyable=dataset.format == "pomona",
+        semantic_names=dataset._semantic_names(entry),
+        camera_pose=dataset._camera_pose(entry),
+    )
 
 
-def _items(frames: Iterable[LabeledFrame] | Dataset) -> Iterator[WriteItem]:
+def _items(
+    frames: Iterable[LabeledFrame] | Dataset,
+    ctx: WriteContext,
+    on_frame: Callable[[str], None] | None = None,
+) -> Iterator[WriteItem]:
+    """The items to write, each built under ``ctx.guard``: a frame whose labels or image header
+    cannot be read is listed as failed and the next one follows. ``on_frame`` is called with
+    every frame id taken up, failed ones included."""
     if isinstance(frames, Dataset):
-        yield from _items_of(frames)
+        for i, frame_id in enumerate(frames.frame_ids):
+            if on_frame is not None:
+                on_frame(frame_id)
+            item: WriteItem | None = None
+            with ctx.guard(frame_id):
+                item = _item_of(frames, i)
+            if item is not None:
+                yield item
         return
-    for k, lf in enumerate(frames):
+    iterator = iter(frames)
+    k = 0
+    last_error: str | None = None
+    while True:
+        try:
+            lf = next(iterator)
+        except StopIteration:
+            return
+        except PomonaError as err:
+            # the iterable itself failed: a generator ends here (its next call stops), another
+            # iterator (``map``) goes on; one that raises the same error again is stuck
+            if ctx.strict:
+                raise
+            if str(err) == last_error:
+                return
+            last_error = str(err)
+            ctx.fail(f"frames[{k}]", err)
+            k += 1
+            continue
+        last_error = None
         if not isinstance(lf, LabeledFrame):
             raise InputError(f"frames[{k}]", "a LabeledFrame", type(lf).__name__)
+        if on_frame is not None:
+            on_frame(lf.frame_id)
         yield WriteItem.from_labeled(lf)
-
-
-def _tapped(items: Iterator[WriteItem], on_frame: Callable[[str], None]) -> Iterator[WriteItem]:
-    for item in items:
-        on_frame(item.frame_id)
-        yield item
+        k += 1
 
 
 def write_dataset(
@@ -82,13 +120,17 @@ def write_dataset(
     overwrite: bool = False,
     image_format: str = "png",
     on_frame: Callable[[str], None] | None = None,
+    strict: bool = False,
     **options: Any,
 ) -> dict[str, Any]:
     """Write labelled frames as a dataset other tools (and :func:`open_dataset`) can read.
 
     Args:
         frames: :class:`~pomona.core.LabeledFrame` objects, or an open :class:`Dataset`
-            (then images are copied without decoding).
+            (then images are copied without decoding, and a frame whose files cannot be read
+            fails alone). An iterable that raises a PomonaError has that frame listed as
+            ``"frames[<k>]"`` and is asked for the next one (a generator stops there; pass the
+            Dataset itself to keep going).
         out: the folder to create.
         format: ``"yolo"``, ``"coco"``, ``"voc"`` or ``"pomona"``.
         class_names: the target classes, in id order; objects are mapped to them by name (an
@@ -101,14 +143,26 @@ def write_dataset(
         overwrite: allow writing into a folder that is not empty.
         image_format: ``"png"`` (lossless, default) or ``"jpg"`` for encoded colour images.
         on_frame: called with each frame id as that frame is taken up (progress bars).
-        **options: per format: YOLO ``task="detect"|"segment"|"obb"``; COCO
+        strict: False (default): a frame that cannot be written (malformed label file,
+            unreadable image or depth map, unknown class name: any
+            :class:`~pomona.errors.PomonaError`) is left out with a
+            :class:`~pomona.io.datasets.DatasetWarning` and listed in the summary's
+            ``"failed"``; every other frame, and the annotation files, are still written, and the
+            failed frame leaves no file or annotation behind. True: raise the first such error
+            (the files written so far stay, no annotation file is written).
+        **options: per format: YOLO ``task="detect"|"segment"|"obb"`` and ``save_conf``
+            (True/False: always/never end lines in the score; default: in frames where some
+            score is not 1, i.e. predictions); COCO
             ``extensions=False`` for plain COCO without pomona's keys; pomona
             ``depth_encoding="png16"`` (16-bit mm, default) or ``"npy"`` (float32 m, lossless).
 
     Returns:
         A summary: ``format``, ``out``, ``frames`` and ``objects`` written, ``class_names``,
-        ``images_copied`` / ``images_encoded`` / ``images_referenced``, ``skipped`` frame ids,
-        ``files`` (annotation files written) and format details.
+        ``images_copied`` / ``images_encoded`` / ``images_referenced``, ``skipped`` (ids of
+        frames deliberately left out, e.g. without a colour image for YOLO/COCO/VOC),
+        ``failed`` (``[{"frame_id": ..., "error": ...}]``, frames that could not be written; the
+        error names the file and the problem), ``files`` (annotation files written) and format
+        details.
     """
     fmt = normalize_format(format)
     if fmt not in WRITE_FORMATS:
@@ -119,9 +173,18 @@ def write_dataset(
     if root.is_dir() and any(root.iterdir()) and not overwrite:
         raise DataFileError(root, "folder is not empty (pass overwrite=True to write into it)")
     ctx = WriteContext(
-        root, class_names=class_names, copy_images=copy_images, image_format=image_format
+        root,
+        class_names=class_names,
+        copy_images=copy_images,
+        image_format=image_format,
+        strict=strict,
     )
-    allowed = {"yolo": {"task"}, "coco": {"extensions"}, "pomona": {"depth_encoding"}, "voc": set()}
+    allowed = {
+        "yolo": {"task", "save_conf"},
+        "coco": {"extensions"},
+        "pomona": {"depth_encoding"},
+        "voc": set(),
+    }
     unknown = set(options) - allowed[fmt]
     if unknown:
         raise InputError(
@@ -130,9 +193,7 @@ def write_dataset(
             str(sorted(unknown)),
         )
     root.mkdir(parents=True, exist_ok=True)
-    items = _items(frames)
-    if on_frame is not None:
-        items = _tapped(items, on_frame)
+    items = _items(frames, ctx, on_frame)
     if fmt == "yolo":
         from pomona.io.datasets.yolo import write_yolo
 
@@ -156,6 +217,7 @@ def convert_dataset(
     src_format: str | None = None,
     split: str | None = None,
     read_options: dict[str, Any] | None = None,
+    strict: bool = False,
     **write_options: Any,
 ) -> dict[str, Any]:
     """Convert the dataset at ``src`` into format ``to`` at ``dst`` (``pomona dataset convert``).
@@ -166,6 +228,8 @@ def convert_dataset(
         to: ``"yolo"``, ``"coco"``, ``"voc"`` or ``"pomona"``.
         split: convert one split only.
         read_options: options for :func:`open_dataset` (e.g. ``{"class_names": ["apple"]}``).
+        strict: False: frames that cannot be read or written are skipped and listed in the
+            summary's ``"failed"`` (see :func:`write_dataset`); True: the first one raises.
         **write_options: passed to :func:`write_dataset`.
 
     Returns:
@@ -173,7 +237,7 @@ def convert_dataset(
         ``frames_read``.
     """
     dataset = open_dataset(src, format=src_format, split=split, **(read_options or {}))
-    summary = write_dataset(dataset, dst, format=to, **write_options)
+    summary = write_dataset(dataset, dst, format=to, strict=strict, **write_options)
     return {
         "source": str(as_path(src)),
         "source_format": dataset.format,

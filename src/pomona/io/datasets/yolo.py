@@ -20,6 +20,16 @@ Lines (normalised to the image, corner-origin: the image spans [0, 1]):
 * oriented box ``class x1 y1 x2 y2 x3 y3 x4 y4`` → ``obb_px`` (centre, side lengths, angle of
   the first side) and the corners' extent as the box.
 
+Predictions (Ultralytics ``save_txt=True, save_conf=True``) end each line in a confidence:
+``class cx cy w h conf`` (6 values), ``class x1 y1 ... x4 y4 conf`` (10), a polygon followed by
+``conf`` (an even number >= 8). The rule is the parity of the values after the class:
+coordinates come in pairs, so an odd count means the last value is a confidence, which becomes
+``Detections.scores`` (lines without one score 1). This is unambiguous for every task (6 values
+can only be a box with a confidence, 10 an oriented box or 4-point polygon with one), but a
+polygon line that lost one coordinate would read as a shorter polygon plus a confidence; to catch
+that, every line of one file must have a confidence or none (a mixed file is an error naming both
+lines), and the confidence must lie in [0, 1] (no tolerance).
+
 Which of these a 9-value line is, and whether polygons become masks, is the dataset's *task*
 (``task="detect"``, ``"segment"`` or ``"obb"``), detected when not given: ``segment`` if any line
 holds a polygon other than 8 values, else ``obb`` if any line holds 8 values, else ``detect``. In
@@ -28,7 +38,8 @@ holds a polygon other than 8 values, else ``obb`` if any line holds 8 values, el
 An empty label file, and an image without a label file, mean no objects. A label file without an
 image is ignored (counted in ``describe()["extra"]["labels_without_image"]``). A malformed line —
 wrong number of values, a non-number, a normalised value outside [0, 1] by more than 1e-6, a
-negative, fractional or unknown class id — raises :class:`~pomona.errors.DataFileError` naming
+confidence outside [0, 1], a confidence on some lines of a file but not others, a negative,
+fractional or unknown class id — raises :class:`~pomona.errors.DataFileError` naming
 the file and the line number.
 
 Writing puts ``<out>[/<split>]/images/<id>.<ext>`` and ``labels/<id>.txt`` and a ``data.yaml``
@@ -36,7 +47,9 @@ Writing puts ``<out>[/<split>]/images/<id>.<ext>`` and ``labels/<id>.txt`` and a
 the same float, so boxes survive a round trip to within float rounding (~1e-13 px); values within
 1e-10 px of the 1/256-px grid are written on it (:func:`~pomona.io.datasets._common.snap`), so
 labels of pixel-aligned boxes read and re-written come back as identical text. Boxes that
-stick out of the image are clipped to it (YOLO cannot store them), with a warning.
+stick out of the image are clipped to it (YOLO cannot store them), with a warning. Scores are
+written as a trailing confidence (``save_conf``, by default in frames where a score is not 1), so
+predictions read from YOLO files are written back as the same lines.
 """
 
 from __future__ import annotations
@@ -68,7 +81,7 @@ from pomona.io.datasets._common import (
     split_order,
     warn,
 )
-from pomona.io.datasets._write import WriteContext, WriteItem
+from pomona.io.datasets._write import WriteContext, WriteItem, write_items
 from pomona.io.datasets.base import Dataset
 
 __all__ = ["YoloDataset", "looks_like_yolo", "write_yolo"]
@@ -128,12 +141,22 @@ def _yaml_names(path: Path) -> tuple[str, ...] | None:
 
 
 class _Line:
-    __slots__ = ("class_id", "kind", "values")
+    __slots__ = ("class_id", "kind", "score", "values")
 
-    def __init__(self, class_id: int, kind: str, values: NDArray[np.float64]) -> None:
+    def __init__(
+        self, class_id: int, kind: str, values: NDArray[np.float64], score: float | None = None
+    ) -> None:
         self.class_id = class_id
         self.kind = kind  # "box", "poly" or "quad" (8 values: OBB or 4-point polygon)
-        self.values = values
+        self.values = values  # the coordinates, without the confidence
+        self.score = score  # the trailing confidence of a prediction line, else None
+
+
+_COUNTS = (
+    "'class cx cy w h' (5 values), 'class x1 y1 ... x4 y4' (9) or a polygon "
+    "'class x1 y1 x2 y2 x3 y3 ...' (an odd number >= 7), each optionally followed by a "
+    "confidence"
+)
 
 
 def parse_label_file(path: Path, *, n_classes: int | None) -> list[_Line]:
@@ -142,18 +165,18 @@ def parse_label_file(path: Path, *, n_classes: int | None) -> list[_Line]:
         return []
     text = read_text(path, what="YOLO label file", allow_empty=True)
     out: list[_Line] = []
+    first_conf: tuple[int, bool] | None = None  # (line number, has a confidence) of line 1
     for number, raw in enumerate(text.splitlines(), start=1):
         tokens = raw.split()
         if not tokens:
             continue
         where = f"line {number}"
         n = len(tokens) - 1
-        if not (n == 4 or (n >= 6 and n % 2 == 0)):
+        has_conf = n % 2 == 1  # coordinates come in pairs: an odd count ends in a confidence
+        n_coords = n - int(has_conf)
+        if not (n_coords == 4 or (n_coords >= 6 and n_coords % 2 == 0)):
             raise DataFileError(
-                path,
-                f"{where}: expected 'class cx cy w h' (5 values), 'class x1 y1 ... x4 y4' (9) or "
-                f"a polygon 'class x1 y1 x2 y2 x3 y3 ...' (an odd number >= 7), got "
-                f"{len(tokens)} values: {raw.strip()[:80]!r}",
+                path, f"{where}: expected {_COUNTS}, got {len(tokens)} values: {raw.strip()[:80]!r}"
             )
         try:
             cls_value = float(tokens[0])
@@ -172,13 +195,37 @@ def parse_label_file(path: Path, *, n_classes: int | None) -> list[_Line]:
                 f"{where}: class id {class_id} is unknown (the dataset has {n_classes} class "
                 f"names, ids 0..{n_classes - 1})",
             )
-        if not np.isfinite(values).all() or (values < -_TOL).any() or (values > 1 + _TOL).any():
+        coords = values[:n_coords]
+        if not np.isfinite(coords).all() or (coords < -_TOL).any() or (coords > 1 + _TOL).any():
             bad_v = next(
-                t for t, v in zip(tokens[1:], values, strict=True) if not -_TOL <= v <= 1 + _TOL
+                t
+                for t, v in zip(tokens[1 : n_coords + 1], coords, strict=True)
+                if not -_TOL <= v <= 1 + _TOL
             )
             raise DataFileError(path, f"{where}: normalised value {bad_v} is outside [0, 1]")
-        kind = "box" if n == 4 else ("quad" if n == 8 else "poly")
-        out.append(_Line(class_id, kind, values))
+        score: float | None = None
+        if has_conf:
+            score = float(values[-1])
+            if not 0.0 <= score <= 1.0:
+                raise DataFileError(
+                    path,
+                    f"{where}: confidence {tokens[-1]} (the last of {n} values: an odd count "
+                    "is coordinates plus a confidence) is outside [0, 1]",
+                )
+        if first_conf is None:
+            first_conf = (number, has_conf)
+        elif first_conf[1] != has_conf:
+            with_, without = (where, f"line {first_conf[0]}")
+            if first_conf[1]:
+                with_, without = without, with_
+            raise DataFileError(
+                path,
+                f"{where}: {with_} ends in a confidence (an odd number of values after the "
+                f"class) but {without} does not (an even number); every line of a file must "
+                "have one or none (is a coordinate missing?)",
+            )
+        kind = "box" if n_coords == 4 else ("quad" if n_coords == 8 else "poly")
+        out.append(_Line(class_id, kind, coords, score))
     return out
 
 
@@ -322,6 +369,7 @@ class YoloDataset(Dataset):
         n = len(lines)
         boxes = np.zeros((n, 4))
         ids = np.array([ln.class_id for ln in lines], dtype=np.int64)
+        scores = np.array([1.0 if ln.score is None else ln.score for ln in lines])
         obb = np.zeros((n, 5)) if task == "obb" else None
         polygons: list[NDArray[np.float64]] = []
         for i, ln in enumerate(lines):
@@ -347,7 +395,9 @@ class YoloDataset(Dataset):
             if task == "obb":
                 if ln.kind != "quad":
                     raise DataFileError(
-                        path, f"object {i + 1}: an oriented-box dataset needs 9 values a line"
+                        path,
+                        f"object {i + 1}: an oriented-box dataset needs 9 values a line (10 with "
+                        "a confidence)",
                     )
                 assert obb is not None
                 obb[i] = obb_from_corners_px(pts)
@@ -360,7 +410,9 @@ class YoloDataset(Dataset):
                 if polygons
                 else np.zeros((0, h, w), dtype=bool)
             )
-        return Detections(boxes, class_ids=ids, masks=mask_array, obb_px=obb, class_names=names)
+        return Detections(
+            boxes, scores=scores, class_ids=ids, masks=mask_array, obb_px=obb, class_names=names
+        )
 
     def _channels(self, entry: FrameEntry) -> frozenset[str]:
         return frozenset({"color", "masks"} if self.task == "segment" else {"color"})
@@ -384,7 +436,11 @@ class YoloDataset(Dataset):
 
 # -- writing ---------------------------------------------------------------------------------------
 def write_yolo(
-    items: Iterable[WriteItem], ctx: WriteContext, *, task: str = "detect"
+    items: Iterable[WriteItem],
+    ctx: WriteContext,
+    *,
+    task: str = "detect",
+    save_conf: bool | None = None,
 ) -> dict[str, Any]:
     """Write YOLO labels and images.
 
@@ -393,42 +449,70 @@ def write_yolo(
     reads back pixel for pixel (holes and other parts are dropped; the box read back is the
     polygon's extent, a quarter pixel inside the mask's pixel box). ``"obb"``: the four corners
     of ``obb_px``.
+
+    ``save_conf``: append each object's score as the last value of its line (Ultralytics'
+    ``save_conf=True`` prediction format) on every line; False: never. None (default): on the
+    lines of each frame where some object's score is not 1 (predictions), so ground truth is
+    written as plain labels and predictions round-trip with their scores (a frame whose scores
+    are all 1 reads back the same without the column). The reader accepts both. A score outside
+    [0, 1] cannot be written as a confidence and fails that frame.
     """
     if task not in _TASKS:
         raise InputError("task", f"one of {list(_TASKS)}", repr(task))
-    splits: list[str | None] = []
-    clipped = 0
-    for item in items:
+    return write_items(items, ctx, _YoloWriter(ctx, task, save_conf))
+
+
+class _YoloWriter:
+    def __init__(self, ctx: WriteContext, task: str, save_conf: bool | None) -> None:
+        self.ctx = ctx
+        self.task = task
+        self.save_conf = save_conf
+        self.splits: list[str | None] = []
+        self.clipped = 0
+        self.with_conf = 0
+
+    def write(self, item: WriteItem) -> None:
+        ctx = self.ctx
         if "color" not in item.channels:
             ctx.skip(item, "YOLO needs a colour image and the frame has none")
-            continue
+            return
         base = ctx.split_dir(item.split)
-        if item.split not in splits:
-            splits.append(item.split)
-        image = ctx.put_color(item, base / "images" / item.rel_id)
-        label = base / "labels" / f"{item.rel_id}.txt"
         ids = ctx.class_ids(item.truth, item.frame_id)
-        lines, n_clipped = _label_lines(item, ids, task)
-        clipped += n_clipped
-        write_text(label, "".join(f"{ln}\n" for ln in lines))
+        conf = self.save_conf
+        if conf is None:
+            scores = item.truth.scores
+            conf = scores is not None and bool(np.any(scores != 1.0))
+        lines, n_clipped = _label_lines(item, ids, self.task, conf)
+        ctx.put_color(item, base / "images" / item.rel_id)
+        label = base / "labels" / f"{item.rel_id}.txt"
+        write_text(ctx.track(label), "".join(f"{ln}\n" for ln in lines))
+        # recorded last: a frame that failed above leaves nothing behind
+        if item.split not in self.splits:
+            self.splits.append(item.split)
+        self.clipped += n_clipped
+        self.with_conf += int(conf)
         ctx.frames += 1
         ctx.objects += len(lines)
-        del image
-    if clipped:
-        warn(f"{clipped} objects stuck out of their image and were clipped to it for YOLO")
-    data: dict[str, Any] = {"path": ".", "nc": len(ctx.class_names), "names": ctx.class_names}
-    for split in splits:
-        key = {"valid": "val", None: "train"}.get(split, split)
-        data.setdefault(str(key), f"{split}/images" if split else "images")
-    if None in splits and "val" not in data:
-        data["val"] = "images"
-    yaml_path = ctx.out / "data.yaml"
-    write_text(yaml_path, yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
-    ctx.files.append(str(yaml_path))
-    return {"task": task}
+
+    def finish(self) -> dict[str, Any]:
+        ctx = self.ctx
+        if self.clipped:
+            warn(f"{self.clipped} objects stuck out of their image and were clipped to it for YOLO")
+        data: dict[str, Any] = {"path": ".", "nc": len(ctx.class_names), "names": ctx.class_names}
+        for split in self.splits:
+            key = {"valid": "val", None: "train"}.get(split, split)
+            data.setdefault(str(key), f"{split}/images" if split else "images")
+        if None in self.splits and "val" not in data:
+            data["val"] = "images"
+        yaml_path = ctx.out / "data.yaml"
+        write_text(yaml_path, yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
+        ctx.files.append(str(yaml_path))
+        return {"task": self.task, "frames_with_conf": self.with_conf}
 
 
-def _label_lines(item: WriteItem, ids: NDArray[np.int64], task: str) -> tuple[list[str], int]:
+def _label_lines(
+    item: WriteItem, ids: NDArray[np.int64], task: str, conf: bool = False
+) -> tuple[list[str], int]:
     det = item.truth
     h, w = item.shape_hw
     scale = np.array([w, h], dtype=np.float64)
@@ -469,12 +553,22 @@ def _label_lines(item: WriteItem, ids: NDArray[np.int64], task: str) -> tuple[li
             values, c_flag = _clip01(((poly + 0.5) / scale).ravel())
             clipped += c_flag
         units = [w, h] * (len(values) // 2)
-        lines.append(
-            " ".join([cls, *(fmt(snap(v, u)) for v, u in zip(values, units, strict=True))])
-        )
+        texts = [cls, *(fmt(snap(v, u)) for v, u in zip(values, units, strict=True))]
+        if conf:
+            texts.append(fmt(_score(det, i, item.frame_id)))
+        lines.append(" ".join(texts))
     return lines, clipped
 
 
 def _clip01(values: NDArray[np.float64]) -> tuple[list[float], int]:
     c = np.clip(values, 0.0, 1.0)
     return [float(v) for v in c], int(not np.array_equal(c, values))
+
+
+def _score(det: Detections, i: int, frame_id: str) -> float:
+    score = 1.0 if det.scores is None else float(det.scores[i])
+    if not 0.0 <= score <= 1.0:
+        raise InputError(
+            f"frame '{frame_id}' object {i} score", "a confidence in [0, 1] for YOLO", repr(score)
+        )
+    return score
