@@ -178,6 +178,8 @@ _STAGE_MODULES = (
     "pomona.segment.stages",
     "pomona.measure.stages",
     "pomona.depthsphere.stages",
+    "pomona.stereo.stages",
+    "pomona.pick.stages",
 )
 _loaded = False
 
