@@ -27,12 +27,15 @@ def test_demo_writes_dataset_results_and_report(tmp_path: Path) -> None:
     for result in results:
         assert result.frame_id in report
         for fruit in result.fruits:
-            assert (fruit.diameter_equatorial_mm is None) == (not fruit.quality.ok)
+            if "too_little_depth" in fruit.quality.flags:
+                assert fruit.diameter_equatorial_mm is None
     for image in (tmp_path / "demo" / "overlays").iterdir():
         assert image.name in report
-    # close fruit (0.4–0.9 m) with little noise: the sphere fit must be in the right range
-    assert summary.diameter is not None
-    assert summary.diameter["mae_mm"] < 12.0
+    # close fruit (0.4–0.9 m) with little noise: the sizes must be in the right range
+    assert summary.equatorial is not None
+    assert summary.equatorial["mae_mm"] < 12.0
+    assert summary.polar is not None
+    assert summary.polar["mae_mm"] < 12.0
     assert summary.center is not None
     assert summary.center["median_mm"] < 10.0
 

@@ -6,13 +6,11 @@ with no downloads:
 1. render ``n`` seeded synthetic scenes (:mod:`pomona.synth`) with exact ground truth and write them
    as a pomona dataset (COCO JSON + PNG colour + 16-bit depth);
 2. read the dataset back through the same loader real data uses (:func:`pomona.io.open_dataset`);
-3. for every fruit, back-project its mask's depth (:func:`pomona.camera.depth_to_valid_points`) and
-   fit a sphere robustly (:func:`pomona.measure.fit_sphere_robust`) → centre and diameter;
-4. write per-fruit JSON/CSV, overlays with the size written on each fruit, and ``report.html`` with
-   the errors against ground truth (003 Table 1 statistics, 3D centre error).
-
-Until the segmentation stage (issue 4) and the sizing stage (issue 5) land, the fruit masks are the
-dataset's ground-truth instance masks and the size is the sphere fit's diameter; the report says so.
+3. run a pipeline (:mod:`pomona.pipeline`) that takes each fruit's ground-truth mask and measures
+   its 3D centre and polar/equatorial diameters from the registered depth
+   (:func:`pomona.measure.measure_fruits`, default method);
+4. write per-fruit JSON/CSV, overlays with the sizes written on each fruit, and ``report.html``
+   with the errors against ground truth (003 Table 1 statistics, 3D centre error).
 """
 
 from __future__ import annotations
@@ -29,7 +27,7 @@ import numpy as np
 from pomona.core import SceneResult, results_to_csv, results_to_json
 from pomona.errors import InputError, PomonaError
 from pomona.evaluate import position_error_stats, size_error_stats
-from pomona.measure.stages import MIN_POINTS, PLAUSIBLE_DIAMETER_MM
+from pomona.measure import DEFAULT_METHOD
 from pomona.pipeline import Pipeline
 from pomona.report import draw_overlay
 
@@ -56,7 +54,8 @@ class DemoSummary:
     fruits_true: int
     fruits_sized: int
     fruits_flagged: int
-    diameter: dict[str, Any] | None
+    equatorial: dict[str, Any] | None
+    polar: dict[str, Any] | None
     center: dict[str, Any] | None
     render_ms_per_frame: float
     measure_ms_per_frame: float
@@ -73,7 +72,8 @@ class DemoSummary:
             "fruits_true": self.fruits_true,
             "fruits_sized": self.fruits_sized,
             "fruits_flagged": self.fruits_flagged,
-            "equatorial_diameter_error": self.diameter,
+            "equatorial": self.equatorial,
+            "polar": self.polar,
             "center_error": self.center,
             "render_ms_per_frame": self.render_ms_per_frame,
             "measure_ms_per_frame": self.measure_ms_per_frame,
@@ -132,7 +132,8 @@ def run_demo(
 
     results: list[SceneResult] = []
     failed: list[str] = []
-    est_d, true_d, est_c, true_c = [], [], [], []
+    sizes: dict[str, tuple[list[float], list[float]]] = {"equatorial": ([], []), "polar": ([], [])}
+    est_c, true_c = [], []
     measure_s = 0.0
     previews: dict[str, list[Path]] = {}
     for i in range(len(dataset)):
@@ -152,14 +153,14 @@ def run_demo(
         overlay = out_dir / "overlays" / f"{stem}.png"
         write_color(overlay, draw_overlay(sample.frame, result, masks=sample.truth))
         previews[frame_id].append(overlay)
-        truth_d = sample.truth.data.get("diameter_equatorial_mm")
         for fruit in result.fruits:
-            if fruit.diameter_equatorial_mm is None or fruit.center_m is None:
-                continue
-            if truth_d is not None:
-                est_d.append(fruit.diameter_equatorial_mm)
-                true_d.append(float(truth_d[fruit.fruit_id]))
-            if sample.fruits:
+            for key, (estimated, truth) in sizes.items():
+                value = getattr(fruit, f"diameter_{key}_mm")
+                column = sample.truth.data.get(f"diameter_{key}_mm")
+                if value is not None and column is not None:
+                    estimated.append(value)
+                    truth.append(float(column[fruit.fruit_id]))
+            if fruit.center_m is not None and sample.fruits:
                 center = sample.fruits[fruit.fruit_id].center_m
                 if center is not None:
                     est_c.append(fruit.center_m)
@@ -179,7 +180,10 @@ def run_demo(
         fruits_true=len(fruits),
         fruits_sized=sum(f.diameter_equatorial_mm is not None for f in fruits),
         fruits_flagged=sum(not f.quality.ok for f in fruits),
-        diameter=size_error_stats(est_d, true_d).to_dict() if est_d else None,
+        equatorial=size_error_stats(*sizes["equatorial"]).to_dict()
+        if sizes["equatorial"][0]
+        else None,
+        polar=size_error_stats(*sizes["polar"]).to_dict() if sizes["polar"][0] else None,
         center=position_error_stats(np.array(est_c), np.array(true_c)).to_dict() if est_c else None,
         render_ms_per_frame=1000.0 * render_s / n,
         measure_ms_per_frame=1000.0 * measure_s / max(len(results), 1),
@@ -215,6 +219,7 @@ def _report_html(
             "<tr>"
             f"<td>{f.fruit_id}</td><td>{html.escape(f.label)}</td>"
             f"<td>{num(f.diameter_equatorial_mm, '.1f')}</td>"
+            f"<td>{num(f.diameter_polar_mm, '.1f')}</td>"
             f"<td>{'' if f.center_m is None else ', '.join(f'{c:.3f}' for c in f.center_m)}</td>"
             f"<td>{f.quality.valid_depth_count}</td>"
             f"<td>{num(f.quality.visible_fraction, '.2f')}</td>"
@@ -224,8 +229,9 @@ def _report_html(
         )
         frames.append(
             f"<h3>{html.escape(result.frame_id)}</h3><div class=imgs>{images}</div>"
-            "<table><tr><th>id</th><th>label</th><th>diameter mm</th><th>centre m (camera)</th>"
-            f"<th>valid depth</th><th>visible</th><th>flags</th></tr>{fruit_rows}</table>"
+            "<table><tr><th>id</th><th>label</th><th>equatorial mm</th><th>polar mm</th>"
+            "<th>centre m (camera)</th><th>valid depth</th><th>visible</th><th>flags</th></tr>"
+            f"{fruit_rows}</table>"
         )
     failed = "".join(f"<li>{html.escape(f)}</li>" for f in summary.frames_failed)
     return f"""<!doctype html>
@@ -236,17 +242,18 @@ margin:0.5em 0}} td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}
 <h1>pomona demo</h1>
 <p>{summary.frames} synthetic scenes of preset <b>{html.escape(summary.preset)}</b> (seed
 {summary.seed}), written as a pomona dataset in <code>dataset/</code> and read back through the
-same loader real data uses. Each fruit's ground-truth mask (the segmentation stage is not in yet)
-is eroded by 2 px, its depth back-projected and a sphere fitted robustly (RANSAC + least squares):
-the sphere's centre and diameter are the fruit's. Fruit with fewer than {MIN_POINTS} valid depth
-points are flagged <code>too_little_depth</code>, and fits outside
-{PLAUSIBLE_DIAMETER_MM[0]:.0f}–{PLAUSIBLE_DIAMETER_MM[1]:.0f} mm <code>size_implausible</code>;
-neither is sized.</p>
+same loader real data uses. The pipeline takes each fruit's ground-truth mask (the colour
+segmentation stage can replace it: <code>pomona run --config rgbd-sizing</code>) and measures
+its 3D centre and polar/equatorial diameters from the registered depth with
+<code>{DEFAULT_METHOD}</code> (pomona.measure; docs/sizing.md). Fruit with too little valid depth
+are flagged, not sized.</p>
 <p>{summary.fruits_true} fruit, {summary.fruits_sized} sized, {summary.fruits_flagged} flagged.
 Render {summary.render_ms_per_frame:.0f} ms/frame, measurement {summary.measure_ms_per_frame:.0f}
 ms/frame.</p>
 {f"<p>Frames that failed:</p><ul>{failed}</ul>" if failed else ""}
-<h2>Equatorial diameter error (003 Table 1 statistics)</h2><table>{rows(summary.diameter)}</table>
+<h2>Diameter error (003 Table 1 statistics)</h2>
+<h3>equatorial</h3><table>{rows(summary.equatorial)}</table>
+<h3>polar</h3><table>{rows(summary.polar)}</table>
 <h2>3D centre error</h2><table>{rows(summary.center)}</table>
 <p>Per-fruit results: <a href="results.json">results.json</a>,
 <a href="fruits.csv">fruits.csv</a>.</p>

@@ -38,7 +38,11 @@ def demo(
             {k: v for k, v in data.items() if not isinstance(v, dict | list)},
         )
     )
-    for key in ("equatorial_diameter_error", "center_error"):
+    for key, title in (
+        ("equatorial", "equatorial diameter error"),
+        ("polar", "polar diameter error"),
+        ("center_error", "3D centre error"),
+    ):
         if data[key]:
-            out.print(kv_table(key.replace("_", " "), data[key]))
+            out.print(kv_table(title, data[key]))
     out.print(f"report: {summary.report}")

@@ -1,11 +1,47 @@
-"""Fruit measurement from 3D points: centres and diameters.
+"""Fruit measurement: 3D centres and polar/equatorial diameters from masks and depth (issue 5).
 
-Issue 5 adds 003's ellipse-pole method and the pinhole method; this package starts with the
-least-squares sphere fit that they are compared against.
+- :func:`measure_fruits` — one entry point, a method registry :data:`METHODS` (003's
+  ``"ellipse-poles"``, ``"pinhole"``, ``"sphere-fit"``, ``"spheroid-fit"``,
+  ``"silhouette-sphere"`` (default), ``"silhouette-spheroid"``), quality flags;
+- :func:`calibrate_focal_scale` / :func:`reference_focal_scales` — focal length from reference
+  objects of known size;
+- the pieces: :func:`moment_ellipse`, :func:`sigma_filter` (003 §2.4–2.5), :func:`fit_sphere`,
+  :func:`fit_sphere_robust`, :func:`fit_spheroid`;
+- :mod:`pomona.measure.evaluate` — 003 Table 1 against caliper truth; :mod:`pomona.measure.bench`.
+
+See docs/sizing.md.
 """
 
 from __future__ import annotations
 
+from pomona.measure.ellipse import MaskEllipse, moment_ellipse
+from pomona.measure.fit import SpheroidFit, fit_spheroid
+from pomona.measure.poles import sigma_filter
+from pomona.measure.size import (
+    DEFAULT_METHOD,
+    METHODS,
+    PAPER_METHOD,
+    SizingOptions,
+    calibrate_focal_scale,
+    measure_fruits,
+    reference_focal_scales,
+)
 from pomona.measure.sphere import SphereFit, fit_sphere, fit_sphere_robust
 
-__all__ = ["SphereFit", "fit_sphere", "fit_sphere_robust"]
+__all__ = [
+    "DEFAULT_METHOD",
+    "METHODS",
+    "PAPER_METHOD",
+    "MaskEllipse",
+    "SizingOptions",
+    "SphereFit",
+    "SpheroidFit",
+    "calibrate_focal_scale",
+    "fit_sphere",
+    "fit_sphere_robust",
+    "fit_spheroid",
+    "measure_fruits",
+    "moment_ellipse",
+    "reference_focal_scales",
+    "sigma_filter",
+]

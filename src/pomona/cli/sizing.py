@@ -1,0 +1,205 @@
+"""``pomona eval sizing`` and ``pomona bench sizing``: 003 Table 1 and the sizing stage's speed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from pomona.cli._console import out, print_json, print_warning, table, track
+from pomona.cli.app import bench_app, eval_app
+from pomona.errors import InputError
+
+
+def _parse_references(items: list[str]) -> dict[str, float]:
+    refs: dict[str, float] = {}
+    for item in items:
+        label, sep, value = item.partition("=")
+        try:
+            size = float(value)
+        except ValueError:
+            size = float("nan")
+        if not sep or not label or not size > 0:
+            raise InputError("--reference", "ID=DIAMETER_MM, e.g. BALL_060=60", repr(item))
+        refs[label] = size
+    return refs
+
+
+def _intrinsics(spec: str | None) -> Any:
+    if spec is None:
+        return None
+    from pomona.io import preset_intrinsics, read_intrinsics
+
+    if Path(spec).is_file():
+        return read_intrinsics(spec)
+    return preset_intrinsics(spec)
+
+
+def _pomona_segmenter() -> Any:
+    """Issue 4's segmentation (``pomona.segment.segment_frame``), instances matched to the truth
+    boxes by IoU so each truth fruit is sized from pomona's own mask."""
+    try:
+        from pomona.segment import segment_frame
+    except ImportError:
+        raise InputError(
+            "--masks pomona",
+            "pomona's segmentation stage (issue 4, pomona.segment.segment_frame)",
+            "not available in this version yet: use --masks dataset",
+        ) from None
+    import numpy as np
+
+    from pomona.core.detections import Detections
+    from pomona.core.labeled import LabeledFrame
+
+    def segment(lf: LabeledFrame) -> Detections:
+        _, found = segment_frame(lf.frame)
+        truth = lf.truth
+        masks = np.zeros((len(truth), *lf.frame.shape_hw), bool)
+        if len(found) and found.masks is not None and truth.masks is not None:
+            inter = np.einsum(
+                "ihw,jhw->ij", truth.masks.astype(np.float32), found.masks.astype(np.float32)
+            )
+            area_t = truth.masks.sum((1, 2))[:, None]
+            area_f = found.masks.sum((1, 2))[None, :]
+            iou = inter / np.maximum(area_t + area_f - inter, 1)
+            for i in range(len(truth)):
+                j = int(np.argmax(iou[i]))
+                if iou[i, j] >= 0.3:
+                    masks[i] = found.masks[j]
+        boxes = truth.xyxy_px
+        return Detections(boxes, class_ids=truth.class_ids, masks=masks, data=dict(truth.data),
+                          class_names=truth.class_names)  # fmt: skip
+
+    return segment
+
+
+_COLUMNS = ("method", "intrinsics", "subset", "diameter", "n", "MAE mm", "SD mm", "RMSE mm",
+            "MAPE %", "bias mm", "missing")  # fmt: skip
+
+
+def _rows(results: dict[str, Any]) -> list[list[Any]]:
+    rows = []
+    for method, entry in results.items():
+        for intr in ("nominal", "calibrated", "calibrated_slope"):
+            if intr not in entry:
+                continue
+            label = "nominal"
+            if intr == "calibrated":
+                label = f"ref. ratio ×{entry[intr]['focal_scale']:.4f}"
+            elif intr == "calibrated_slope":
+                label = (
+                    f"ref. slope ×{entry[intr]['focal_scale']:.4f} "
+                    f"(offset {entry[intr]['reference_offset_mm']:+.1f} mm)"
+                )
+            for subset in ("all", "non_occluded", "occluded"):
+                for key in ("equatorial", "polar"):
+                    s = entry[intr][subset][key]
+                    rows.append([method, label, subset, key, s.get("n"), s.get("mae_mm"),
+                                 s.get("sd_mm"), s.get("rmse_mm"), s.get("mape_pct"),
+                                 s.get("bias_mm"), s.get("n_missing")])  # fmt: skip
+    return rows
+
+
+@eval_app.command("sizing")
+def sizing(
+    dataset: Path | None = typer.Argument(
+        None, help="Dataset with caliper diameters (ak-apple-rgbd, pomona synthetic)."
+    ),
+    masks: str = typer.Option("dataset", help="dataset: the dataset's masks; pomona: segment."),
+    method: str = typer.Option(
+        "", help="A sizing method or 'all' (default: all; the JSON's top level is the default)."
+    ),
+    reference: list[str] = typer.Option(
+        [], "--reference", help="ID=DIAMETER_MM of a reference object (repeatable)."
+    ),
+    intrinsics: str | None = typer.Option(None, help="Intrinsics preset name or file."),
+    synthetic: bool = typer.Option(False, help="Synthetic study: error vs range and visibility."),
+    seed: int = typer.Option(0, help="Seed of the synthetic scenes."),
+    scenes_per_range: int = typer.Option(2, min=1, help="Synthetic scenes per range."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """003 Table 1 (MAE, SD, RMSE, MAPE of equatorial and polar diameters) per method, for all,
+    non-occluded and occluded fruit, with nominal and reference-calibrated intrinsics. Reference
+    objects are never counted as fruit."""
+    from pomona.measure.evaluate import evaluate_sizing, synthetic_frames, synthetic_study
+    from pomona.measure.size import DEFAULT_METHOD, METHODS, check_method
+
+    methods = list(METHODS) if method in ("", "all") else [check_method(method)]
+    main = DEFAULT_METHOD if method in ("", "all") else method
+    if masks not in ("dataset", "pomona"):
+        raise InputError("--masks", "'dataset' or 'pomona'", repr(masks))
+    if synthetic:
+        frames = synthetic_frames(seed=seed, scenes_per_range=scenes_per_range)
+        study = synthetic_study(frames, methods=methods)
+        if json_:
+            print_json({"method": main, "synthetic": study, "seed": seed})
+            return
+        for m, res in study.items():
+            rows = [[f"{b['range_m'][0]}–{b['range_m'][1]} m", b["n"], b["mae_equatorial_mm"],
+                     b["mae_polar_mm"], b["center_error_mm"]] for b in res["by_range"]]  # fmt: skip
+            rows += [[f"visible {b['visible_fraction'][0]}–{b['visible_fraction'][1]}", b["n"],
+                      b["mae_equatorial_mm"], b["mae_polar_mm"], b["center_error_mm"]]
+                     for b in res["by_visible_fraction"]]  # fmt: skip
+            out.print(table(f"{m} (synthetic, seed {seed})",
+                            ("bin", "n", "MAE eq mm", "MAE pol mm", "centre err mm (median)"),
+                            rows))  # fmt: skip
+        return
+    if dataset is None:
+        raise InputError("DATASET", "a dataset folder (or --synthetic)", "nothing")
+    from pomona.io import open_dataset
+
+    intr = _intrinsics(intrinsics)
+    opts: dict[str, Any] = {} if intr is None else {"intrinsics": intr}
+    ds = open_dataset(dataset, **opts)
+    frames = list(track(ds, description="reading frames", total=len(ds)))
+    segmenter = None
+    if masks == "pomona":
+        segmenter = _pomona_segmenter()
+        colour = [lf for lf in frames if lf.frame.has_color]
+        if len(colour) < len(frames):
+            print_warning(
+                f"--masks pomona: {len(frames) - len(colour)} of {len(frames)} frames have no "
+                "colour image and are left out"
+            )
+        if not colour:
+            raise InputError("--masks pomona", "frames with a colour image", "none")
+        frames = colour
+    refs = _parse_references(reference)
+    results = evaluate_sizing(frames, methods=methods, references=refs, segmenter=segmenter)
+    which = "nominal"
+    if refs:
+        which = "calibrated_slope" if "calibrated_slope" in results[main] else "calibrated"
+    top = results[main][which]["all"]
+    report = {
+        "equatorial": top["equatorial"],
+        "polar": top["polar"],
+        "method": main,
+        "intrinsics": which,
+        "masks": masks,
+        "dataset": str(dataset),
+        "frames": len(frames),
+        "references": refs,
+        "methods": results,
+    }
+    if json_:
+        print_json(report)
+        return
+    out.print(table(f"eval sizing — {dataset} (masks: {masks}; 003 Table 1)", _COLUMNS,
+                    _rows(results)))  # fmt: skip
+
+
+@bench_app.command("sizing")
+def bench_sizing_cmd(
+    method: str = typer.Option("", help="One method (default: all)."),
+    repeats: int = typer.Option(3, min=1, help="Timed runs (the median is reported)."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Sizing-stage ms per frame at 1920×1080 with ~30 fruit (one OpenCV thread; set
+    OMP_NUM_THREADS=1 for one BLAS thread)."""
+    from pomona.cli.bench import show_benchmark
+    from pomona.measure.bench import bench_sizing
+    from pomona.measure.size import check_method
+
+    methods = None if not method else [check_method(method)]
+    show_benchmark("bench sizing", bench_sizing(methods=methods, repeats=repeats), json_=json_)

@@ -1,0 +1,176 @@
+"""Sphere and spheroid fits to a fruit's surface points, optionally tied to its silhouette.
+
+Model: a spheroid with centre ``c``, equatorial radius ``a`` and polar radius ``b = a·e^t`` whose
+polar axis is the camera's y axis (image vertical: fruit hanging under their stem, seen by a level
+camera; 003 measures the polar diameter in the image plane too). Mapping ``y → c_y + (y − c_y)/e^t``
+turns it into the sphere of radius ``a`` about ``c``, in which two kinds of residual are measured:
+
+* **depth**: for each surface point ``p``, ``(‖T(p) − c‖ − a) / σ_depth`` (approximately the
+  geometric distance to the surface);
+* **silhouette**: a viewing ray through a pixel on the silhouette of the fruit is tangent to it,
+  so the distance from ``c`` to the (mapped) ray equals ``a``: ``(dist − a) / σ_sil``. Rays through
+  contour pixels where the fruit is occluded (something nearer lies just outside the mask, or the
+  frame ends) only say the fruit extends at least that far: the residual is one-sided,
+  ``max(0, dist − a) / σ_sil``.
+
+The fit minimises the robust (``soft_l1``) sum of squares (scipy's trust-region least squares), so
+mixed pixels, flying pixels, leaf points and stray mask pixels are down-weighted rather than
+trusted. Priors keep fragments well posed: ``t ~ N(0, ratio_sd)`` (a fruit is near round) and,
+optionally, ``a ~ N(r₀, σ_r)``. Depth alone (no silhouette) only sees the front cap, whose
+curvature is noisy at a few mm of ToF noise; with the silhouette the lateral size comes from the
+contour's angle × distance (as in the pinhole method) but from the whole-fruit circle that fits the
+real edges, not from the visible fragment's ellipse — the amodal extent that occluded fruit need.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from pomona.errors import InputError, describe_array
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class SpheroidFit:
+    """Result of :func:`fit_spheroid`.
+
+    Attributes:
+        center_m: (3,) centre.
+        equatorial_radius_m: ``a`` (x–z plane).
+        polar_radius_m: ``b`` (along the camera's y axis).
+        rms_depth_residual_m: RMS of the depth residuals (metres) over the points.
+        n_points: depth points used.
+        n_silhouette: silhouette rays used (tangent + one-sided).
+    """
+
+    center_m: F64
+    equatorial_radius_m: float
+    polar_radius_m: float
+    rms_depth_residual_m: float
+    n_points: int
+    n_silhouette: int
+
+
+def _rays(name: str, value: ArrayLike | None) -> F64:
+    if value is None:
+        return np.zeros((0, 3))
+    r = np.asarray(value, dtype=np.float64)
+    if r.size == 0:
+        return np.zeros((0, 3))
+    if r.ndim != 2 or r.shape[1] != 3:
+        raise InputError(name, "array of shape (M, 3)", describe_array(r))
+    unit: F64 = r / np.linalg.norm(r, axis=1, keepdims=True)
+    return unit
+
+
+def _ray_distance(center: F64, scale: float, rays: F64) -> F64:
+    """Distance from ``center`` to rays through the origin, after the y-map of the module doc."""
+    o = -center.copy()
+    o[1] /= scale
+    d = rays.copy()
+    d[:, 1] /= scale
+    cross = np.cross(o[None, :], d)
+    out: F64 = np.linalg.norm(cross, axis=1) / np.linalg.norm(d, axis=1)
+    return out
+
+
+def fit_spheroid(
+    points_m: ArrayLike,
+    *,
+    init_center_m: ArrayLike,
+    init_radius_m: float,
+    tangent_rays: ArrayLike | None = None,
+    inside_rays: ArrayLike | None = None,
+    free_ratio: bool = True,
+    ratio_sd: float = 0.08,
+    radius_prior_m: tuple[float, float] | None = None,
+    depth_sd_m: float = 0.004,
+    silhouette_sd_m: float = 0.002,
+    radius_bounds_m: tuple[float, float] = (0.01, 0.15),
+    max_nfev: int = 60,
+) -> SpheroidFit:
+    """Robust least-squares spheroid (or sphere, ``free_ratio=False``) fit; see the module doc.
+
+    Args:
+        points_m: (N, 3) surface points (NaN rows ignored); may be empty when rays are given.
+        init_center_m, init_radius_m: starting values (e.g. the pinhole estimate).
+        tangent_rays: (M, 3) viewing rays through the fruit's silhouette (tangent to it).
+        inside_rays: (K, 3) rays through occlusion-edge pixels (the fruit reaches at least there).
+        free_ratio: fit ``b ≠ a`` (spheroid); False fits a sphere.
+        ratio_sd: prior standard deviation of ``log(b/a)``.
+        radius_prior_m: optional ``(r₀, σ_r)`` prior on ``a``.
+        depth_sd_m: scale of the depth residuals (sensor noise).
+        silhouette_sd_m: scale of the silhouette residuals (about a pixel at the fruit's range).
+        radius_bounds_m: hard bounds on ``a`` (``b/a`` is bounded to ``e^±0.5``).
+        max_nfev: cap on residual evaluations.
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    tan = _rays("tangent_rays", tangent_rays)
+    ins = _rays("inside_rays", inside_rays)
+    if len(pts) + len(tan) < 4:
+        raise InputError(
+            "points_m", "at least 4 points and silhouette rays", str(len(pts) + len(tan))
+        )
+    c0 = np.asarray(init_center_m, dtype=np.float64).reshape(3)
+    lo_r, hi_r = radius_bounds_m
+    x0 = np.r_[c0, min(max(float(init_radius_m), lo_r * 1.001), hi_r * 0.999), 0.0]
+    lower = np.r_[-np.inf, -np.inf, -np.inf, lo_r, -0.5]
+    upper = np.r_[np.inf, np.inf, np.inf, hi_r, 0.5]
+    if not free_ratio:
+        x0, lower, upper = x0[:4], lower[:4], upper[:4]
+
+    n_data = len(pts) + len(tan) + len(ins)
+
+    def residuals(x: F64) -> F64:
+        c, a = x[:3], x[3]
+        scale = math.exp(x[4]) if free_ratio else 1.0
+        parts: list[F64] = []
+        if len(pts):
+            q = pts - c
+            q[:, 1] /= scale
+            parts.append((np.linalg.norm(q, axis=1) - a) / depth_sd_m)
+        if len(tan):
+            parts.append((_ray_distance(c, scale, tan) - a) / silhouette_sd_m)
+        if len(ins):
+            parts.append(np.maximum(_ray_distance(c, scale, ins) - a, 0.0) / silhouette_sd_m)
+        if free_ratio:
+            parts.append(np.array([x[4] / ratio_sd]))
+        if radius_prior_m is not None:
+            # weighted like the data (√n): the prior is one "observation" per residual
+            weight = math.sqrt(n_data)
+            parts.append(np.array([weight * (a - radius_prior_m[0]) / radius_prior_m[1]]))
+        return np.concatenate(parts)
+
+    kwargs: dict[str, Any] = {
+        "loss": "soft_l1",
+        "f_scale": 1.0,
+        "max_nfev": max_nfev,
+        "bounds": (lower, upper),
+    }
+    sol = least_squares(residuals, x0, x_scale=np.r_[[0.01] * 4, [0.1]][: len(x0)], **kwargs)
+    x = sol.x
+    center = x[:3]
+    a = abs(float(x[3]))
+    b = a * (math.exp(float(x[4])) if free_ratio else 1.0)
+    if len(pts):
+        q = pts - center
+        q[:, 1] *= a / b
+        rms = float(np.sqrt(np.mean((np.linalg.norm(q, axis=1) - a) ** 2)))
+    else:
+        rms = float("nan")
+    return SpheroidFit(
+        center_m=center,
+        equatorial_radius_m=a,
+        polar_radius_m=b,
+        rms_depth_residual_m=rms,
+        n_points=len(pts),
+        n_silhouette=int(len(tan) + len(ins)),
+    )

@@ -1,0 +1,477 @@
+"""Fruit sizing and 3D localisation from a mask and a registered depth image (issue 5, 003).
+
+One entry point, :func:`measure_fruits`, runs a method of :data:`METHODS` on every detection of a
+frame and returns one :class:`~pomona.core.Fruit` per detection (index-aligned, ``fruit_id = i``):
+
+==========================  ================================================================
+``"ellipse-poles"``         003 §2.4–2.5, faithfully (:mod:`pomona.measure.poles`)
+``"pinhole"``               ellipse axes × depth ÷ focal length (:mod:`pomona.measure.pinhole`)
+``"sphere-fit"``            RANSAC + least-squares sphere on the blob's depth points
+``"spheroid-fit"``          robust spheroid (vertical polar axis) on the depth points
+``"silhouette-sphere"``     robust sphere fitted to depth and the mask's real silhouette edges
+``"silhouette-spheroid"``   the same with a spheroid (:mod:`pomona.measure.fit`)
+==========================  ================================================================
+
+The default, :data:`DEFAULT_METHOD`, was chosen by ``pomona eval sizing`` on ak-apple-rgbd
+(docs/sizing.md has the figures); the paper's method stays selectable by name.
+
+Quality (``Fruit.quality``): ``valid_depth_count`` is the number of depth points the method used;
+``visible_fraction`` is the mask's area over the area of the measured fruit's projection
+(``π·r_eq·r_pol`` px², clipped to 1). Flags: ``too_little_depth`` (fewer than
+``min_valid_points`` usable depth points: the fruit is **not sized**, diameters and centre are
+None), ``occluded`` (visible fraction below ``occluded_below``), ``truncated`` (the mask touches
+the frame's border), ``size_implausible`` (a diameter outside ``plausible_diameter_mm``; the size is
+still reported) and ``reference`` (a calibration object: class ``reference_sphere`` or data
+``is_reference``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.core.camera import CameraIntrinsics
+from pomona.core.detections import Detections
+from pomona.core.frames import RGBDFrame
+from pomona.core.results import Fruit, FruitQuality
+from pomona.errors import InputError
+from pomona.measure._blob import Blob, Measurement, backproject, crop_ranges, focal_px, make_blob
+from pomona.measure.fit import fit_spheroid
+from pomona.measure.pinhole import measure_pinhole
+from pomona.measure.poles import PolarAxis, measure_poles, sigma_filter
+from pomona.measure.silhouette import silhouette
+from pomona.measure.sphere import fit_sphere_robust
+
+
+@dataclass(frozen=True, slots=True)
+class SizingOptions:
+    """Options shared by the methods (keyword-only arguments of :func:`measure_fruits`).
+
+    Attributes:
+        n_sigma: ``N`` of 003's σ filter (1 by default; the poles and pinhole methods).
+        fit_n_sigma: σ filter before the fits (2: looser, the fits are robust themselves).
+        polar_axis: which ellipse axis is polar for the 2D methods (``"minor"``: 003's oblate
+            fruit; ``"vertical"``; ``"major"``).
+        min_valid_points: fewer usable depth points than this → ``too_little_depth``, not sized.
+        max_fit_points: depth points a fit uses at most (a seeded subsample).
+        ratio_sd: prior SD of log(polar/equatorial) in the spheroid fits.
+        radius_prior_m: optional ``(r₀, σ)`` prior on the fitted radius.
+        radius_bounds_m: hard bounds on the fitted radius (fruit of 20–200 mm by default).
+        max_amodal_growth: a silhouette fit whose radius exceeds this many times the visible
+            extent's (pinhole) radius is deemed ill-posed and the pinhole size of the visible
+            ellipse's major axis is kept for both diameters.
+        surface_layer: keep only the depth layer of a RANSAC sphere before the fits and drop
+            the contour next to foreign pixels (:func:`_surface_layer`).
+        depth_sd_m: depth-noise scale of the fits.
+        silhouette_sd_px: silhouette residual scale in pixels.
+    """
+
+    n_sigma: float = 1.0
+    fit_n_sigma: float = 2.0
+    polar_axis: PolarAxis = "minor"
+    min_valid_points: int = 20
+    max_fit_points: int = 300
+    ratio_sd: float = 0.08
+    radius_prior_m: tuple[float, float] | None = None
+    radius_bounds_m: tuple[float, float] = (0.01, 0.1)
+    surface_layer: bool = False
+    max_amodal_growth: float = 1.5
+    depth_sd_m: float = 0.004
+    silhouette_sd_px: float = 1.0
+
+
+Method = Callable[[Blob, CameraIntrinsics, SizingOptions, NDArray[np.float64]], Measurement]
+
+
+def _fit_points(blob: Blob, intr: CameraIntrinsics, opt: SizingOptions) -> NDArray[np.float64]:
+    keep = sigma_filter(blob.z_m, n_sigma=opt.fit_n_sigma)
+    idx = np.flatnonzero(keep)
+    if idx.size > opt.max_fit_points:
+        step = idx.size / opt.max_fit_points
+        idx = idx[(np.arange(opt.max_fit_points) * step).astype(np.intp)]
+    return backproject(blob.uv_px[idx], blob.z_m[idx], intr)
+
+
+def _poles(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return measure_poles(
+        blob, intr, n_sigma=opt.n_sigma, polar_axis=opt.polar_axis,
+        min_valid_points=opt.min_valid_points,
+    )  # fmt: skip
+
+
+def _pinhole(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return measure_pinhole(
+        blob, intr, n_sigma=opt.n_sigma, polar_axis=opt.polar_axis,
+        min_valid_points=opt.min_valid_points,
+    )  # fmt: skip
+
+
+def _too_little(blob: Blob, n: int) -> Measurement:
+    return Measurement(None, None, None, n, int(blob.valid.sum()))
+
+
+def _sphere_fit(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    pts = _fit_points(blob, intr, opt)
+    if len(pts) < opt.min_valid_points:
+        return _too_little(blob, len(pts))
+    fit = fit_sphere_robust(pts, radius_range_m=(0.01, 0.1), inlier_tol_m=opt.depth_sd_m)
+    d = 2.0 * fit.radius_m
+    return Measurement(fit.center_m, d, d, fit.n_points, int(blob.valid.sum()))
+
+
+def _start(blob: Blob, intr: CameraIntrinsics, opt: SizingOptions) -> Measurement:
+    return measure_pinhole(blob, intr, n_sigma=opt.fit_n_sigma, min_valid_points=1)
+
+
+def _surface_layer(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The blob's points on the fruit's own surface, and the crop map of foreign mask pixels.
+
+    A mask can hold pixels of something else at another depth (a neighbour in front, a leaf, the
+    background through a gap). The RANSAC sphere of :func:`fit_sphere_robust` (radius within the
+    plausible range) picks the dominant smooth layer; points within ``3·depth_sd_m`` of it are
+    the fruit's, the other valid pixels are foreign."""
+    valid = blob.valid
+    idx = np.flatnonzero(valid)
+    pts = backproject(blob.uv_px[idx], blob.z_m[idx], intr)
+    sub = pts
+    if len(pts) > opt.max_fit_points:
+        sub = pts[(np.arange(opt.max_fit_points) * (len(pts) / opt.max_fit_points)).astype(int)]
+    sph = fit_sphere_robust(sub, radius_range_m=opt.radius_bounds_m, inlier_tol_m=opt.depth_sd_m)
+    dist = np.abs(np.linalg.norm(pts - sph.center_m, axis=1) - sph.radius_m)
+    own = dist < 3.0 * opt.depth_sd_m
+    foreign = np.zeros(blob.mask.shape, bool)
+    bad = idx[~own]
+    foreign[
+        blob.uv_px[bad, 1].astype(np.intp) - blob.r0, blob.uv_px[bad, 0].astype(np.intp) - blob.c0
+    ] = True
+    keep = pts[own]
+    if len(keep) > opt.max_fit_points:
+        keep = keep[(np.arange(opt.max_fit_points) * (len(keep) / opt.max_fit_points)).astype(int)]
+    return keep, foreign
+
+
+def _spheroid(
+    blob: Blob,
+    intr: CameraIntrinsics,
+    opt: SizingOptions,
+    box: NDArray[np.float64],
+    *,
+    rays: bool,
+    free: bool,
+) -> Measurement:
+    if int(blob.valid.sum()) < max(opt.min_valid_points, 4):
+        return _too_little(blob, int(blob.valid.sum()))
+    if opt.surface_layer:
+        pts, foreign = _surface_layer(blob, intr, opt)
+    else:
+        pts, foreign = _fit_points(blob, intr, opt), None
+    if len(pts) < opt.min_valid_points:
+        return _too_little(blob, len(pts))
+    start = _start(blob, intr, opt)
+    assert start.center_m is not None
+    assert start.diameter_equatorial_m is not None
+    r0 = 0.5 * start.diameter_equatorial_m
+    tangent = inside = None
+    z_med = float(np.median(pts[:, 2]))
+    if rays:
+        sil = silhouette(
+            blob, intr, surface_depth_m=z_med, radius_m=r0, box_xyxy_px=box, foreign=foreign
+        )
+        tangent, inside = sil.tangent_rays, sil.inside_rays
+    fit = fit_spheroid(
+        pts,
+        init_center_m=start.center_m,
+        init_radius_m=r0,
+        tangent_rays=tangent,
+        inside_rays=inside,
+        free_ratio=free,
+        ratio_sd=opt.ratio_sd,
+        radius_prior_m=opt.radius_prior_m,
+        radius_bounds_m=opt.radius_bounds_m,
+        depth_sd_m=opt.depth_sd_m,
+        silhouette_sd_m=opt.silhouette_sd_px * z_med / focal_px(intr),
+    )
+    if rays and fit.equatorial_radius_m > opt.max_amodal_growth * r0:
+        # ill-posed fragment (few real edges, or a neighbour in the mask): the fit ran away from
+        # the visible extent; keep the visible extent's pinhole size of the major axis for both
+        # diameters (a fragment's minor axis measures the fragment, not the fruit's shape)
+        d = start.diameter_equatorial_m
+        return Measurement(start.center_m, d, d, len(pts), int(blob.valid.sum()))
+    return Measurement(
+        fit.center_m,
+        2.0 * fit.polar_radius_m,
+        2.0 * fit.equatorial_radius_m,
+        fit.n_points,
+        int(blob.valid.sum()),
+    )
+
+
+def _spheroid_fit(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return _spheroid(blob, intr, opt, box, rays=False, free=True)
+
+
+def _sil_sphere(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return _spheroid(blob, intr, opt, box, rays=True, free=False)
+
+
+def _sil_spheroid(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return _spheroid(blob, intr, opt, box, rays=True, free=True)
+
+
+METHODS: Mapping[str, Method] = {
+    "ellipse-poles": _poles,
+    "pinhole": _pinhole,
+    "sphere-fit": _sphere_fit,
+    "spheroid-fit": _spheroid_fit,
+    "silhouette-sphere": _sil_sphere,
+    "silhouette-spheroid": _sil_spheroid,
+}
+"""Sizing methods by name (see the module docstring)."""
+
+PAPER_METHOD = "ellipse-poles"
+"""003's method."""
+
+DEFAULT_METHOD = "silhouette-sphere"
+"""The default: the best on ak-apple-rgbd with the dataset's masks (docs/sizing.md)."""
+
+
+def check_method(method: str) -> str:
+    """``method`` if it is in :data:`METHODS`, else an :class:`InputError` listing them."""
+    if method not in METHODS:
+        raise InputError("sizing method", f"one of {list(METHODS)}", repr(method))
+    return method
+
+
+def _box_mask(box: NDArray[np.float64], shape_hw: tuple[int, int]) -> NDArray[np.bool_]:
+    """The ellipse inscribed in a box (used when detections carry no masks)."""
+    r0, r1, c0, c1 = crop_ranges(box, shape_hw, 0)
+    m = np.zeros((r1 - r0, c1 - c0), np.uint8)
+    x0, y0, x1, y1 = box
+    center = (round((x0 + x1) / 2 - c0), round((y0 + y1) / 2 - r0))
+    axes = (max(int((x1 - x0) / 2), 1), max(int((y1 - y0) / 2), 1))
+    cv2.ellipse(m, center, axes, 0.0, 0.0, 360.0, 1, -1)
+    full = np.zeros(shape_hw, bool)
+    full[r0:r1, c0:c1] = m.astype(bool)
+    return full
+
+
+def _is_reference(detections: Detections, i: int) -> bool:
+    if "is_reference" in detections.data and bool(detections.data["is_reference"][i]):
+        return True
+    assert detections.class_ids is not None
+    cid = int(detections.class_ids[i])
+    names = detections.class_names
+    return cid < len(names) and names[cid] == "reference_sphere"
+
+
+def measure_fruits(
+    frame: RGBDFrame,
+    detections: Detections,
+    *,
+    method: str = DEFAULT_METHOD,
+    occluded_below: float = 0.75,
+    plausible_diameter_mm: tuple[float, float] = (20.0, 250.0),
+    margin_px: int = 8,
+    options: SizingOptions | None = None,
+    **option_overrides: Any,
+) -> tuple[Fruit, ...]:
+    """Size and locate every detection of ``frame`` (see the module docstring).
+
+    Args:
+        frame: an RGB-D frame with depth registered to the masks' image and intrinsics.
+        detections: the fruit, with (N, H, W) masks (without masks the ellipse inscribed in each
+            box stands in for it).
+        method: a name in :data:`METHODS`.
+        occluded_below: visible fraction under which ``occluded`` is flagged.
+        plausible_diameter_mm: outside this range a size is flagged ``size_implausible``.
+        margin_px: crop margin around each box.
+        options: :class:`SizingOptions`; ``option_overrides`` replace single fields of it.
+
+    Returns:
+        One :class:`~pomona.core.Fruit` per detection, ``fruit_id = i``, ``method = method``.
+    """
+    fn = METHODS[check_method(method)]
+    opt = options or SizingOptions()
+    if option_overrides:
+        unknown = sorted(set(option_overrides) - set(SizingOptions.__dataclass_fields__))
+        if unknown:
+            raise InputError(
+                "measure_fruits options",
+                f"names among {sorted(SizingOptions.__dataclass_fields__)}",
+                str(unknown),
+            )
+        opt = SizingOptions(**{**_asdict(opt), **option_overrides})
+    depth = frame.require_depth()
+    intr = frame.require_intrinsics()
+    shape = frame.shape_hw
+    if detections.masks is not None and detections.masks.shape[1:] != shape:
+        raise InputError(
+            "detections.masks", f"masks of the frame's size {shape} (HxW)",
+            str(detections.masks.shape[1:]),
+        )  # fmt: skip
+    labels = detections.data.get("label")
+    fruits = []
+    for i in range(len(detections)):
+        box = detections.xyxy_px[i]
+        r0, r1, c0, c1 = crop_ranges(box, shape, margin_px)
+        full = detections.masks[i] if detections.masks is not None else _box_mask(box, shape)
+        blob = make_blob(full[r0:r1, c0:c1], depth[r0:r1, c0:c1], r0, c0, shape)
+        flags: list[str] = []
+        vis: float | None = None
+        if blob is None:
+            meas = Measurement(None, None, None, 0, 0)
+        else:
+            meas = fn(blob, intr, opt, box)
+            if blob.touches_border:
+                flags.append("truncated")
+        if meas.center_m is None or meas.diameter_equatorial_m is None:
+            flags.insert(0, "too_little_depth")
+            d_pol = d_eq = None
+        else:
+            d_pol = None if meas.diameter_polar_m is None else 1000.0 * meas.diameter_polar_m
+            d_eq = 1000.0 * meas.diameter_equatorial_m
+            assert blob is not None
+            vis = _visible_fraction(blob, meas, intr)
+            if vis is not None and vis < occluded_below:
+                flags.append("occluded")
+            lo, hi = plausible_diameter_mm
+            if any(d is not None and not lo <= d <= hi for d in (d_pol, d_eq)):
+                flags.append("size_implausible")
+        if _is_reference(detections, i):
+            flags.append("reference")
+        assert detections.class_ids is not None
+        assert detections.scores is not None
+        cid = int(detections.class_ids[i])
+        fruits.append(
+            Fruit(
+                fruit_id=i,
+                center_m=meas.center_m,
+                diameter_polar_mm=d_pol,
+                diameter_equatorial_mm=d_eq,
+                box_xyxy_px=box,
+                score=float(detections.scores[i]),
+                class_name=detections.class_names[cid] if cid < len(detections.class_names) else "",
+                label="" if labels is None else str(labels[i]),
+                quality=FruitQuality(
+                    valid_depth_count=meas.valid_depth_count,
+                    visible_fraction=vis,
+                    flags=tuple(flags),
+                ),
+                method=method,
+            )
+        )
+    return tuple(fruits)
+
+
+def _asdict(opt: SizingOptions) -> dict[str, Any]:
+    return {k: getattr(opt, k) for k in SizingOptions.__dataclass_fields__}
+
+
+def _visible_fraction(blob: Blob, meas: Measurement, intr: CameraIntrinsics) -> float | None:
+    assert meas.center_m is not None
+    assert meas.diameter_equatorial_m is not None
+    dist = float(np.linalg.norm(meas.center_m))
+    f = focal_px(intr)
+    radii = [meas.diameter_equatorial_m / 2.0, (meas.diameter_polar_m or 0.0) / 2.0]
+    if not dist > radii[0] > 0:
+        return None
+    r_px = [f * r / math.sqrt(max(dist * dist - r * r, 1e-12)) for r in radii]
+    area = math.pi * r_px[0] * (r_px[1] if r_px[1] > 0 else r_px[0])
+    return float(min(1.0, blob.ellipse.area_px / area)) if area > 0 else None
+
+
+# -- focal-length calibration from reference objects --------------------------------------------
+def reference_focal_scales(
+    frame: RGBDFrame,
+    detections: Detections,
+    references: Mapping[str, float],
+    *,
+    method: str = DEFAULT_METHOD,
+    iterations: int = 6,
+) -> dict[str, float]:
+    """Focal-length scale factor implied by each reference object found in ``detections``.
+
+    Model: the depth comes from the ToF camera and is registered to the colour image, so it does
+    not depend on the colour camera's focal length ``f``; lateral coordinates are
+    ``x = (u − cx)·z/f``, so every lateral extent — and every diameter a method measures — scales
+    as ``1/f``. A reference of known diameter ``D`` measured as ``D̂`` with focal scale ``k`` gives
+    the update ``k ← k·D̂/D``, iterated to a fixed point (the depth-derived part of the size does not
+    scale, so one step is not exact). The reference is measured with the same ``method`` as the
+    fruit, which also absorbs that method's scale bias.
+
+    Args:
+        frame, detections: as for :func:`measure_fruits`; references are found by
+            ``detections.data["label"]``.
+        references: label → true diameter in millimetres (e.g. ``{"BALL_060": 60.0}``).
+        method: sizing method.
+        iterations: fixed-point steps.
+
+    Returns:
+        label → scale for each reference present and measurable (absent ones are left out).
+    """
+    if "label" not in detections.data:
+        raise InputError("detections.data", "a 'label' column to find references", "none")
+    labels = [str(x) for x in detections.data["label"]]
+    base = frame.require_intrinsics()
+    out: dict[str, float] = {}
+    for label, diameter_mm in references.items():
+        if not diameter_mm > 0:
+            raise InputError(
+                f"reference {label!r} diameter", "a positive size in mm", repr(diameter_mm)
+            )
+        if label not in labels:
+            continue
+        one = detections[[labels.index(label)]]
+        k = 1.0
+        for _ in range(iterations):
+            f = measure_fruits(frame.with_intrinsics(base.with_focal_scale(k)), one, method=method)[
+                0
+            ]
+            sizes = [d for d in (f.diameter_equatorial_mm, f.diameter_polar_mm) if d is not None]
+            if not sizes:
+                break
+            k *= float(np.mean(sizes)) / diameter_mm
+        else:
+            out[label] = k
+    return out
+
+
+def calibrate_focal_scale(
+    frame: RGBDFrame,
+    detections: Detections,
+    references: Mapping[str, float],
+    *,
+    method: str = DEFAULT_METHOD,
+) -> float:
+    """The focal-length scale (geometric mean over the references of
+    :func:`reference_focal_scales`); apply it with ``frame.with_intrinsics(
+    frame.intrinsics.with_focal_scale(scale))``. Raises :class:`InputError` when no reference
+    could be measured."""
+    scales = reference_focal_scales(frame, detections, references, method=method)
+    if not scales:
+        raise InputError(
+            f"frame '{frame.frame_id}' references",
+            f"at least one measurable reference among {sorted(references)}",
+            "none found or none with enough depth",
+        )
+    return float(np.exp(np.mean(np.log(list(scales.values())))))

@@ -1,0 +1,165 @@
+"""measure_fruits on analytic spheres and on rendered fruit; flags; focal calibration."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pomona import InputError
+from pomona.core import CameraIntrinsics
+from pomona.measure import (
+    DEFAULT_METHOD,
+    METHODS,
+    calibrate_focal_scale,
+    measure_fruits,
+)
+
+INTR = CameraIntrinsics(fx=600.0, fy=600.0, cx=319.5, cy=239.5, width=640, height=480)
+
+CENTER = (0.05, -0.03, 1.0)
+RADIUS = 0.04
+
+# |diameter error| bounds in mm on the analytic 80 mm sphere at 1 m, set from measured errors:
+# noise off, ellipse-poles −10.5 mm (003's σ filter with N = 1 drops the deep rim pixels, so the
+# poles snap inwards, onto the fruit's face) and ≤ 0.7 mm for the others; 3 mm depth noise,
+# ellipse-poles −9.2, sphere/spheroid fits ≤ 1.6, pinhole 0.1, silhouette fits ≤ 0.9 mm.
+BOUND_CLEAN = {"ellipse-poles": 11.5, "pinhole": 0.5, "sphere-fit": 0.5, "spheroid-fit": 0.5,
+               "silhouette-sphere": 1.0, "silhouette-spheroid": 1.0}  # fmt: skip
+BOUND_NOISY = {"ellipse-poles": 10.5, "pinhole": 0.5, "sphere-fit": 2.5, "spheroid-fit": 2.5,
+               "silhouette-sphere": 1.2, "silhouette-spheroid": 1.2}  # fmt: skip
+# centre error bounds (mm), measured: ellipse-poles 6.2 / 8.7, others ≤ 0.9
+BOUND_CENTER = {"ellipse-poles": 10.0}
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_methods_on_a_clean_sphere(method: str, spheres: Any) -> None:
+    frame, dets = spheres([CENTER], [RADIUS])
+    (f,) = measure_fruits(frame, dets, method=method)
+    assert f.method == method
+    assert f.quality.ok, f.quality
+    for d in (f.diameter_equatorial_mm, f.diameter_polar_mm):
+        assert d is not None
+        assert abs(d - 80.0) < BOUND_CLEAN[method], (method, d)
+    _check_center(f.center_m, method)
+
+
+def _check_center(center: Any, method: str) -> None:
+    assert center is not None
+    # the centre of the whole fruit lies one radius behind the nearest surface point
+    c = np.array(CENTER)
+    front_z = (np.linalg.norm(c) - RADIUS) * c[2] / np.linalg.norm(c)
+    bound = BOUND_CENTER.get(method, 1.5) / 1000
+    assert center[2] - front_z == pytest.approx(RADIUS, abs=bound)
+    assert np.linalg.norm(center - c) < bound
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_methods_on_a_noisy_sphere(method: str, spheres: Any) -> None:
+    frame, dets = spheres([CENTER], [RADIUS], noise_m=0.003, seed=1)
+    (f,) = measure_fruits(frame, dets, method=method)
+    for d in (f.diameter_equatorial_mm, f.diameter_polar_mm):
+        assert d is not None
+        assert abs(d - 80.0) < BOUND_NOISY[method], (method, d)
+    _check_center(f.center_m, method)
+
+
+def test_occluded_sphere_amodal_beats_visible_extent(spheres: Any) -> None:
+    # a leaf in front covers the right ~45 % of the sphere's image
+    cu = 319.5 + 600 * CENTER[0] / CENTER[2]
+    frame, dets = spheres([CENTER], [RADIUS], occluder=(cu - 3, 0, 639, 479, 0.7))
+    sil = measure_fruits(frame, dets, method="silhouette-sphere")[0]
+    poles = measure_fruits(frame, dets, method="ellipse-poles")[0]
+    assert sil.diameter_equatorial_mm is not None
+    assert poles.diameter_polar_mm is not None
+    assert abs(sil.diameter_equatorial_mm - 80.0) < 1.0  # measured −0.4 mm
+    assert poles.diameter_polar_mm < 70.0  # the fragment's minor axis: measured 62 mm
+    assert "occluded" in sil.quality.flags
+    assert sil.quality.visible_fraction == pytest.approx(0.42, abs=0.03)  # measured 0.424
+
+
+def test_too_little_depth_is_flagged_not_sized(spheres: Any) -> None:
+    frame, dets = spheres([CENTER], [RADIUS])
+    depth = np.array(frame.depth_m)
+    mask = dets.masks[0]  # type: ignore[index]
+    keep = np.flatnonzero(mask.ravel())[:5]
+    depth[mask] = np.nan
+    depth.ravel()[keep] = 1.0
+    sparse = type(frame)(None, depth, frame.intrinsics, frame_id="sparse")
+    for method in METHODS:
+        (f,) = measure_fruits(sparse, dets, method=method)
+        assert "too_little_depth" in f.quality.flags
+        assert f.diameter_equatorial_mm is None
+        assert f.center_m is None
+
+
+def test_flags_truncated_reference_and_labels(spheres: Any) -> None:
+    frame, dets = spheres([(-0.53, 0.0, 1.0), (0.1, 0.0, 1.0)], [0.04, 0.03])
+    fruits = measure_fruits(frame, dets)
+    assert "truncated" in fruits[0].quality.flags
+    assert fruits[1].quality.ok
+    assert fruits[1].label == "S1"
+    assert fruits[1].diameter_equatorial_mm == pytest.approx(60.0, abs=1.0)  # measured 59.55
+    assert DEFAULT_METHOD in METHODS
+    assert fruits[0].method == DEFAULT_METHOD
+
+
+def test_bad_method_and_options(spheres: Any) -> None:
+    frame, dets = spheres([CENTER], [RADIUS])
+    with pytest.raises(InputError, match="sizing method"):
+        measure_fruits(frame, dets, method="nope")
+    with pytest.raises(InputError, match="options"):
+        measure_fruits(frame, dets, bogus=1)
+
+
+def test_box_only_detections_use_the_inscribed_ellipse(spheres: Any) -> None:
+    frame, dets = spheres([CENTER], [RADIUS])
+    from pomona.core import Detections
+
+    (f,) = measure_fruits(frame, Detections(dets.xyxy_px), method="pinhole")
+    assert f.diameter_equatorial_mm == pytest.approx(80.0, abs=3.0)
+
+
+@pytest.mark.parametrize("method", ["silhouette-sphere", "pinhole", "sphere-fit"])
+def test_focal_calibration_recovers_a_known_scale(method: str, spheres: Any) -> None:
+    # the scene is rendered with f = 600; the frame claims f = 600 / 1.1
+    frame, dets = spheres([(0.1, 0.0, 1.2), (-0.15, 0.05, 1.3)], [0.03, 0.06])
+    wrong = frame.with_intrinsics(INTR.with_focal_scale(1 / 1.1))
+    scale = calibrate_focal_scale(wrong, dets, {"S0": 60.0, "S1": 120.0}, method=method)
+    assert scale == pytest.approx(1.1, rel=0.01)  # measured 1.094, 1.105, 1.100
+    with pytest.raises(InputError, match="references"):
+        calibrate_focal_scale(wrong, dets, {"BALL": 60.0}, method=method)
+
+
+def test_scale_and_offset_separates_focal_error_from_mask_erosion(spheres: Any) -> None:
+    import cv2
+
+    from pomona.core import Detections, LabeledFrame
+    from pomona.measure.evaluate import scale_and_offset
+
+    frame, dets = spheres([(0.1, 0.0, 1.2), (-0.15, 0.05, 1.3)], [0.03, 0.06])
+    wrong = frame.with_intrinsics(INTR.with_focal_scale(1 / 1.1))
+    assert dets.masks is not None
+    eroded = np.stack(
+        [cv2.erode(m.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0 for m in dets.masks]
+    )
+    truth = Detections.from_masks(eroded, data={"label": np.array(["S0", "S1"])})
+    lf = LabeledFrame(wrong, truth)
+    k, b = scale_and_offset([lf], {"S0": 60.0, "S1": 120.0}, method="pinhole")
+    # measured: k = 1.086, b = −4.1 mm (masks 1 px inside the outline); the separation is only
+    # approximate (the pixel offset is a different mm offset at each reference's range), so k
+    # is 1.3 % low here, and 1.097 / +0.5 mm without the erosion
+    assert k == pytest.approx(1.1, rel=0.02)
+    assert -6.0 < b < -2.5
+
+
+def test_empty_detections_and_missing_inputs(spheres: Any) -> None:
+    from pomona.core import Detections, RGBDFrame
+
+    frame, dets = spheres([CENTER], [RADIUS])
+    assert measure_fruits(frame, Detections.empty(mask_shape_hw=frame.shape_hw)) == ()
+    with pytest.raises(InputError, match="intrinsics"):
+        measure_fruits(RGBDFrame(None, frame.depth_m), dets)
+    with pytest.raises(InputError, match="masks"):
+        measure_fruits(frame, Detections.from_masks(np.ones((1, 10, 10), bool)))
