@@ -261,6 +261,11 @@ class Pipeline:
                     f"{dict(stage.params)} ({exc})",
                 ) from None
 
+    @property
+    def stage_infos(self) -> tuple[StageInfo, ...]:
+        """The registered stages of this pipeline, in order."""
+        return tuple(info for _, info in self._stages)
+
     @classmethod
     def from_config(cls, source: str | Path | Mapping[str, Any]) -> Pipeline:
         return cls(PipelineConfig.load(source))

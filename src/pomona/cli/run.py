@@ -49,11 +49,18 @@ def run(
         None, help="Calibration file or intrinsics preset name (overrides the dataset's)."
     ),
     format_: str | None = typer.Option(None, "--format", "-f", help="Dataset format."),
+    hand_eye: Path | None = typer.Option(
+        None,
+        "--hand-eye",
+        help="gripper_from_camera calibration file (pomona calibrate hand-eye): pick targets "
+        "then include gripper-frame poses and deflection angles.",
+    ),
     overlays: bool = typer.Option(True, help="Write overlay images with the sizes."),
     json_: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
     """Run a pipeline (e.g. ``rgbd-truth-masks``) frame by frame; a bad frame is reported and the
-    others are processed; results.json, fruits.csv, overlays/ and plots/ go to --out."""
+    others are processed; results.json, fruits.csv, overlays/, plots/ (and pick_targets.json for
+    pipelines with a pick stage) go to --out."""
     from pomona.core import results_to_csv, results_to_json
     from pomona.io import open_dataset, read_color, read_depth, write_color
     from pomona.pipeline import Pipeline, builtin_configs, frame_of, run_batch
@@ -128,6 +135,15 @@ def run(
     (out_dir / "fruits.csv").write_text(results_to_csv(results))
     if errors:
         (out_dir / "errors.json").write_text(json.dumps(errors, indent=1))
+    if any(info.kind == "pick" for info in pipeline.stage_infos):
+        from pomona.io import read_transform
+        from pomona.pick.stages import pick_targets
+
+        gripper_from_camera = None if hand_eye is None else read_transform(hand_eye)
+        targets = {
+            r.frame_id: pick_targets(r, gripper_from_camera=gripper_from_camera) for r in results
+        }
+        (out_dir / "pick_targets.json").write_text(json.dumps(targets, indent=1))
     plot = plot_size_distribution(results, out_dir / "plots" / "sizes.png", truth_mm=truth)
     fruits = [f for r in results for f in r.fruits]
     summary = {

@@ -1,0 +1,47 @@
+"""Picking pose from an RGB-D fruit (001 §3.4): fruit point cloud → OBB by PCA → stem direction,
+picking point and stem frame {S} → end-effector {G} through hand–eye calibration.
+
+The ``pick`` pipeline stage is in :mod:`pomona.pick.stages`; evaluation on synthetic scenes with
+true stems in :mod:`pomona.pick.evaluation`; camera and hand–eye calibration in
+:mod:`pomona.camera.calibration`.
+"""
+
+from __future__ import annotations
+
+from pomona.pick.pose import (
+    IMAGE_UP,
+    STEM_METHODS,
+    OrientedBox,
+    PickPose,
+    StemMethod,
+    deflection_angles_deg,
+    estimate_pick_pose,
+    fit_obb,
+    fit_sphere_fast,
+    fruit_points,
+    gripper_from_stem,
+    reject_outliers,
+    stem_axis_from_points,
+    stem_frame_rotation,
+    stem_points,
+    up_in_camera,
+)
+
+__all__ = [
+    "IMAGE_UP",
+    "STEM_METHODS",
+    "OrientedBox",
+    "PickPose",
+    "StemMethod",
+    "deflection_angles_deg",
+    "estimate_pick_pose",
+    "fit_obb",
+    "fit_sphere_fast",
+    "fruit_points",
+    "gripper_from_stem",
+    "reject_outliers",
+    "stem_axis_from_points",
+    "stem_frame_rotation",
+    "stem_points",
+    "up_in_camera",
+]
