@@ -31,6 +31,8 @@ def test_demo_writes_dataset_results_and_report(tmp_path: Path) -> None:
                 assert fruit.diameter_equatorial_mm is None
     for image in (tmp_path / "demo" / "overlays").iterdir():
         assert image.name in report
+    assert (tmp_path / "demo" / "plots" / "sizes.png").stat().st_size > 1000
+    assert "plots/sizes.png" in report
     # close fruit (0.4–0.9 m) with little noise: the sizes must be in the right range
     assert summary.equatorial is not None
     assert summary.equatorial["mae_mm"] < 12.0

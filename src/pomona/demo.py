@@ -29,7 +29,7 @@ from pomona.errors import InputError, PomonaError
 from pomona.evaluate import position_error_stats, size_error_stats
 from pomona.measure import DEFAULT_METHOD
 from pomona.pipeline import Pipeline
-from pomona.report import draw_overlay
+from pomona.report import draw_overlay, plot_size_distribution
 
 DEFAULT_PRESET = "cluster"
 DEMO_PIPELINE = {
@@ -167,6 +167,11 @@ def run_demo(
                     true_c.append(center)
 
     (out_dir / "results.json").write_text(results_to_json(results, include_masks=False))
+    plot_size_distribution(
+        results,
+        out_dir / "plots" / "sizes.png",
+        truth_mm={key: truth for key, (_, truth) in sizes.items()},
+    )
     (out_dir / "fruits.csv").write_text(results_to_csv(results))
     fruits = [f for r in results for f in r.fruits]
     summary = DemoSummary(
@@ -255,6 +260,7 @@ ms/frame.</p>
 <h3>equatorial</h3><table>{rows(summary.equatorial)}</table>
 <h3>polar</h3><table>{rows(summary.polar)}</table>
 <h2>3D centre error</h2><table>{rows(summary.center)}</table>
+<h2>Size distributions (as 003 Fig. 11)</h2><img src="plots/sizes.png" alt="size distributions">
 <p>Per-fruit results: <a href="results.json">results.json</a>,
 <a href="fruits.csv">fruits.csv</a>.</p>
 <h2>Frames</h2>{"".join(frames)}
