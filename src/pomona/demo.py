@@ -151,7 +151,7 @@ def run_demo(
         stem = frame_id.replace("/", "_")
         previews[frame_id] = synth.write_previews(sample, out_dir / "previews", stem=stem)
         overlay = out_dir / "overlays" / f"{stem}.png"
-        write_color(overlay, draw_overlay(sample.frame, result, masks=sample.truth))
+        write_color(overlay, draw_overlay(sample.frame, result, masks=result.detections))
         previews[frame_id].append(overlay)
         for fruit in result.fruits:
             for key, (estimated, truth) in sizes.items():

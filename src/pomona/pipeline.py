@@ -272,7 +272,11 @@ class Pipeline:
 
     def run(self, item: RGBDFrame | LabeledFrame | StereoFrame) -> SceneResult:
         """Process one frame (or a labelled frame, whose truth stages such as ``truth-masks``
-        may use, or a stereo pair for ``input: stereo`` pipelines)."""
+        may use, or a stereo pair for ``input: stereo`` pipelines).
+
+        The result's ``detections`` keep their masks (``fruit_id`` i ↔ detection i); drop them
+        with ``Detections.without_masks`` before holding many results in memory.
+        """
         stereo = item if isinstance(item, StereoFrame) else None
         if (stereo is None) == (self.config.input == "stereo"):
             raise InputError(
@@ -292,11 +296,10 @@ class Pipeline:
             started = time.perf_counter()
             state = info.fn(state, **stage.params)
             timings[stage.name] = 1000.0 * (time.perf_counter() - started)
-        detections = state.detections
         return SceneResult(
             frame_id=frame.frame_id,
             fruits=state.fruits,
-            detections=None if detections is None else detections.without_masks(),
+            detections=state.detections,
             intrinsics=frame.intrinsics,
             timestamp_s=frame.timestamp_s,
             pipeline=self.config.name,

@@ -37,7 +37,8 @@ def draw_overlay(
     frame: RGBDFrame, result: SceneResult, *, masks: Detections | None = None
 ) -> NDArray[np.uint8]:
     """The frame with each fruit's outline (from ``masks``, else its box) and its measured
-    equatorial × polar diameters written on it. Flagged fruit are drawn in red with the flag."""
+    equatorial × polar diameters written on it; fruit that could not be sized are outlined in red
+    without a size (their flags are in the results)."""
     image = base_image(frame)
     scale = max(0.35, image.shape[1] / 3000)
     for fruit in result.fruits:
@@ -54,15 +55,12 @@ def draw_overlay(
         elif fruit.box_xyxy_px is not None:
             x0, y0, x1, y1 = (round(float(v) + 0.5) for v in fruit.box_xyxy_px)
             cv2.rectangle(image, (x0, y0), (x1 - 1, y1 - 1), colour, 1, cv2.LINE_AA)
-        if fruit.box_xyxy_px is None:
+        if fruit.box_xyxy_px is None or not sized:  # flagged, unsized fruit: red outline only
             continue
-        if sized:
-            text = f"{fruit.diameter_equatorial_mm:.0f}"
-            if fruit.diameter_polar_mm is not None:
-                text += f"x{fruit.diameter_polar_mm:.0f}"
-            text += " mm"
-        else:
-            text = " ".join(fruit.quality.flags) or "not sized"
+        text = f"{fruit.diameter_equatorial_mm:.0f}"
+        if fruit.diameter_polar_mm is not None:
+            text += f"x{fruit.diameter_polar_mm:.0f}"
+        text += " mm"
         org = (max(int(fruit.box_xyxy_px[0]), 0), max(int(fruit.box_xyxy_px[1]) - 3, 10))
         cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
         cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -120,15 +121,19 @@ def run(
                 errors[outcome.frame_id] = outcome.error or "failed"
                 print_error(f"{outcome.frame_id}: {outcome.error}")
                 continue
-            results.append(outcome.result)
+            result = outcome.result
+            detections = result.detections
+            if detections is not None:  # keep memory flat over long batches: masks go
+                results.append(dataclasses.replace(result, detections=detections.without_masks()))
+            else:
+                results.append(result)
             item = outcome.item
             frame = None if item is None else frame_of(item)
             if isinstance(item, LabeledFrame):
                 _collect_truth_sizes(item, truth)
             if overlays and frame is not None:
-                masks = item.truth if isinstance(item, LabeledFrame) else None
                 stem = outcome.frame_id.replace("/", "_")
-                overlay = draw_overlay(frame, outcome.result, masks=masks)
+                overlay = draw_overlay(frame, result, masks=detections)
                 write_color(out_dir / "overlays" / f"{stem}.png", overlay)
 
     (out_dir / "results.json").write_text(results_to_json(results, include_masks=False))
