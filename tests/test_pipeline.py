@@ -119,13 +119,8 @@ def test_batch_reports_a_bad_frame_and_goes_on() -> None:
     def broken() -> LabeledFrame:
         raise DataFileError("/data/broken.png", "cannot decode")
 
-    outcomes = list(
-        run_batch(
-            pipeline,
-            [lambda: good, broken, lambda: _sample("no-colour")],
-            ["good", "broken", "no-colour"],
-        )
-    )
+    jobs = [("good", lambda: good), ("broken", broken), ("no-colour", lambda: _sample("no-colour"))]
+    outcomes = list(run_batch(pipeline, jobs))
     assert [o.result is not None for o in outcomes] == [True, False, False]
     assert "broken.png" in (outcomes[1].error or "")
     assert "color" in (outcomes[2].error or "")

@@ -320,12 +320,12 @@ class BatchOutcome:
 
 def run_batch(
     pipeline: Pipeline,
-    items: Iterable[Callable[[], LabeledFrame | RGBDFrame | StereoFrame]],
-    frame_ids: Iterable[str],
+    jobs: Iterable[tuple[str, Callable[[], LabeledFrame | RGBDFrame | StereoFrame]]],
 ) -> Iterator[BatchOutcome]:
-    """Run ``pipeline`` over lazily loaded frames; a frame that fails to load or to process is
-    reported as a :class:`BatchOutcome` with its error, and the batch goes on."""
-    for frame_id, load in zip(frame_ids, items, strict=True):
+    """Run ``pipeline`` over ``(frame_id, load)`` jobs, loading each frame only when its turn
+    comes; a frame that fails to load or to process is reported as a :class:`BatchOutcome` with
+    its error, and the batch goes on."""
+    for frame_id, load in jobs:
         try:
             item = load()
             yield BatchOutcome(frame_id, pipeline.run(item), None, item)

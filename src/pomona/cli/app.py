@@ -38,4 +38,16 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 
 # Register commands (imports for their side effect on the apps above).
-from pomona.cli import bench, dataset, demo, evaluate, info, picking, run, segment, sizing, synth  # noqa: E402, F401
+from pomona.cli import (  # noqa: E402, F401
+    bench,
+    dataset,
+    demo,
+    evaluate,
+    info,
+    picking,
+    run,
+    segment,
+    sizing,
+    stereo,
+    synth,
+)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -12,16 +13,75 @@ import typer
 
 from pomona.cli._console import kv_table, out, print_error, print_json, progress_bar
 from pomona.cli.app import app
-from pomona.core import LabeledFrame, RGBDFrame, SceneResult
+from pomona.core import CameraIntrinsics, LabeledFrame, RGBDFrame, SceneResult, StereoFrame
 from pomona.errors import InputError
 
 
-def _intrinsics_source(value: str | None):  # type: ignore[no-untyped-def]
+def _intrinsics_source(value: str | None) -> CameraIntrinsics | None:
     if value is None:
         return None
     from pomona.io import preset_intrinsics, read_intrinsics
 
     return read_intrinsics(value) if Path(value).exists() else preset_intrinsics(value)
+
+
+Job = tuple[str, Callable[[], LabeledFrame | RGBDFrame | StereoFrame]]
+
+
+def _jobs(
+    inputs: list[Path],
+    *,
+    depth: list[Path],
+    camera: CameraIntrinsics | None,
+    rig: Path | None,
+    format_: str | None,
+    stereo: bool,
+) -> tuple[Iterable[Job], int | None]:
+    """The frames to process as lazy ``(frame_id, load)`` jobs, and their number if known."""
+    from pomona.io import open_dataset, read_color, read_depth
+
+    if stereo:
+        from pomona.io import read_stereo_rig
+        from pomona.stereo.localise import pairs_from_folder
+
+        if rig is None or len(inputs) != 1:
+            raise InputError("stereo input", "one folder of pairs and --rig FILE", f"{inputs}")
+
+        def pair_jobs() -> Iterator[Job]:
+            for i, pair in enumerate(pairs_from_folder(inputs[0], read_stereo_rig(rig))):
+                if isinstance(pair, Exception):
+                    yield f"pair-{i}", functools.partial(_raise, pair)
+                else:
+                    yield pair.frame_id, functools.partial(lambda p: p, pair)
+
+        return pair_jobs(), None
+    if len(inputs) == 1 and (inputs[0].is_dir() or inputs[0].suffix.lower() == ".json"):
+        dataset = open_dataset(inputs[0], format=format_)
+
+        def load_sample(i: int) -> LabeledFrame:
+            sample = dataset[i]
+            if camera is None:
+                return sample
+            return dataclasses.replace(sample, frame=sample.frame.with_intrinsics(camera))
+
+        ids = dataset.frame_ids
+        return [(ids[i], functools.partial(load_sample, i)) for i in range(len(dataset))], len(ids)
+    if depth and len(depth) != len(inputs):
+        raise InputError("--depth", f"{len(inputs)} depth files, one per image", str(len(depth)))
+
+    def load_files(color: Path, depth_file: Path | None) -> RGBDFrame:
+        depth_m = None if depth_file is None else read_depth(depth_file)
+        return RGBDFrame(read_color(color), depth_m, camera, frame_id=color.stem)
+
+    files = [
+        (c.stem, functools.partial(load_files, c, depth[i] if depth else None))
+        for i, c in enumerate(inputs)
+    ]
+    return files, len(files)
+
+
+def _raise(exc: Exception) -> LabeledFrame:
+    raise exc
 
 
 def _collect_truth_sizes(sample: LabeledFrame, truth: dict[str, list[float]]) -> None:
@@ -50,6 +110,9 @@ def run(
         None, help="Calibration file or intrinsics preset name (overrides the dataset's)."
     ),
     format_: str | None = typer.Option(None, "--format", "-f", help="Dataset format."),
+    rig: Path | None = typer.Option(
+        None, help="Stereo calibration file, for stereo pipelines (INPUT: a folder of pairs)."
+    ),
     hand_eye: Path | None = typer.Option(
         None,
         "--hand-eye",
@@ -63,59 +126,27 @@ def run(
     others are processed; results.json, fruits.csv, overlays/, plots/ (and pick_targets.json for
     pipelines with a pick stage) go to --out."""
     from pomona.core import results_to_csv, results_to_json
-    from pomona.io import open_dataset, read_color, read_depth, write_color
+    from pomona.io import write_color
     from pomona.pipeline import Pipeline, builtin_configs, frame_of, run_batch
     from pomona.report import draw_overlay, plot_size_distribution
 
     pipeline = Pipeline.from_config(config if config in builtin_configs() else Path(config))
     camera = _intrinsics_source(intrinsics)
-    loaders: list[Callable[[], LabeledFrame | RGBDFrame]]
-    if len(inputs) == 1 and (inputs[0].is_dir() or inputs[0].suffix.lower() == ".json"):
-        dataset = open_dataset(inputs[0], format=format_)
-        frame_ids = list(dataset.frame_ids)
-
-        def from_dataset(i: int) -> Callable[[], LabeledFrame | RGBDFrame]:
-            def load() -> LabeledFrame | RGBDFrame:
-                sample = dataset[i]
-                if camera is None:
-                    return sample
-                return LabeledFrame(
-                    sample.frame.with_intrinsics(camera),
-                    sample.truth,
-                    sample.fruits,
-                    sample.semantic,
-                    sample.semantic_names,
-                    sample.camera_pose,
-                    sample.source,
-                )
-
-            return load
-
-        loaders = [from_dataset(i) for i in range(len(dataset))]
-    else:
-        if depth and len(depth) != len(inputs):
-            raise InputError(
-                "--depth", f"{len(inputs)} depth files, one per image", str(len(depth))
-            )
-        frame_ids = [p.stem for p in inputs]
-
-        def from_files(color: Path, depth_file: Path | None) -> Callable[[], RGBDFrame]:
-            return lambda: RGBDFrame(
-                read_color(color),
-                None if depth_file is None else read_depth(depth_file),
-                camera,
-                frame_id=color.stem,
-            )
-
-        loaders = [from_files(c, depth[i] if depth else None) for i, c in enumerate(inputs)]
-
+    jobs, total = _jobs(
+        inputs,
+        depth=depth,
+        camera=camera,
+        rig=rig,
+        format_=format_,
+        stereo=pipeline.config.input == "stereo",
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     results: list[SceneResult] = []
     errors: dict[str, str] = {}
     truth: dict[str, list[float]] = {"equatorial": [], "polar": []}
     with progress_bar() as progress:
-        job = progress.add_task(pipeline.config.name, total=len(loaders))
-        for outcome in run_batch(pipeline, loaders, frame_ids):
+        job = progress.add_task(pipeline.config.name, total=total)
+        for outcome in run_batch(pipeline, jobs):
             progress.advance(job)
             if outcome.result is None:
                 errors[outcome.frame_id] = outcome.error or "failed"
@@ -153,10 +184,11 @@ def run(
     fruits = [f for r in results for f in r.fruits]
     summary = {
         "pipeline": pipeline.config.name,
-        "frames": len(loaders),
+        "frames": len(results) + len(errors),
         "frames_done": len(results),
         "frames_failed": len(errors),
         "fruits": len(fruits),
+        "fruits_located": sum(f.center_m is not None for f in fruits),
         "fruits_sized": sum(f.diameter_equatorial_mm is not None for f in fruits),
         "fruits_flagged": sum(not f.quality.ok for f in fruits),
         "out": str(out_dir),

@@ -1,0 +1,142 @@
+"""``pomona eval stereo``, ``pomona bench stereo`` and ``pomona calibrate stereo`` (002)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from pomona.cli._console import kv_table, out, print_json, table
+from pomona.cli.app import bench_app, calibrate_app, eval_app
+
+
+def _pct(v: Any) -> Any:
+    return None if v is None else round(float(v), 2)
+
+
+def _show_eval(r: dict[str, Any]) -> None:
+    out.print(kv_table("eval stereo", {k: r[k] for k in ("seed", "quick", "detector", "n_scenes")}))
+    methods = list(r["table2"])
+    rows = []
+    codes = [row["condition"] for row in r["table2"][methods[0]]["rows"]] + ["total"]
+    for code in codes:
+        paper = r["paper_table2"].get(code, {})
+        cells: list[Any] = [code, paper.get("proposed_pct"), paper.get("previous_pct")]
+        for m in methods:
+            t = r["table2"][m]
+            row = (
+                t["total"]
+                if code == "total"
+                else next(x for x in t["rows"] if x["condition"] == code)
+            )
+            cells.append(f"{row['n_matched']}/{row['n_targets']} ({_pct(row['success_pct'])})")
+        rows.append(cells)
+    out.print(
+        table("Table 2: matching success %", ["cond", "paper pro", "paper pre", *methods], rows)
+    )
+    for kind in ("feature_point", "fruit_centre"):
+        frows = []
+        bins = r["fig9"][methods[0]][kind]["rows"]
+        for b, _ in enumerate(bins):
+            cells = [f"{bins[b]['lo_m']:.2f}-{bins[b]['hi_m']:.2f}"]
+            for m in r["fig9"]:
+                x = r["fig9"][m][kind]["rows"][b]
+                mae = x["mean_abs_range_error_mm"]
+                cells.append(f"{x['n']}: {mae:.1f}" if mae is not None else "–")
+            frows.append(cells)
+        out.print(table(f"Fig. 9 ({kind}): n: mean |range error| mm", ["z m", *r["fig9"]], frows))
+    t = r["timing"]
+    out.print(
+        table(
+            f"speed, {t['n_fruits']} fruit, {t['resolution']}, 1 thread (paper 2042 ms)",
+            ["method", "ms/pair", "ratio to SGBM"],
+            [(k, v, t["ratio_to_sgbm"].get(k)) for k, v in t["ms_per_pair"].items()],
+        )
+    )
+
+
+@eval_app.command("stereo")
+def eval_stereo(
+    seed: int = typer.Option(0, min=0, help="Base seed of the synthetic scenes."),
+    quick: bool = typer.Option(False, "--quick", help="1/4 resolution, few scenes (seconds)."),
+    workers: int = typer.Option(0, min=0, help="Render processes (0: up to 4 CPUs)."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """002 Table 2 (matching success, six conditions), Fig. 9 (error by range) and speed."""
+    from pomona.stereo.experiments import run_stereo_eval
+
+    r = run_stereo_eval(seed=seed, quick=quick, workers=workers or None)
+    if json_:
+        print_json(r)
+    else:
+        _show_eval(r)
+
+
+@bench_app.command("stereo")
+def bench_stereo(
+    quick: bool = typer.Option(False, "--quick", help="1/4 resolution."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Matching + triangulation per pair (~20 fruit, one thread) vs dense SGBM in the same run."""
+    from pomona.stereo.experiments import bench_stereo as _bench
+
+    t = _bench(0, 0.25 if quick else 1.0, 0.1, repeats=3 if quick else 11)
+    if json_:
+        print_json(t)
+        return
+    out.print(
+        table(
+            f"bench stereo: {t['n_fruits']} fruit, {t['resolution']}, 1 thread",
+            ["method", "ms/pair", "ratio to SGBM"],
+            [(k, v, t["ratio_to_sgbm"].get(k)) for k, v in t["ms_per_pair"].items()],
+        )
+    )
+
+
+@calibrate_app.command("stereo")
+def calibrate_stereo_cmd(
+    left_glob: str = typer.Argument(..., help="Glob of the left checkerboard images."),
+    right_glob: str = typer.Argument(..., help="Glob of the right images (same sorted order)."),
+    board: str = typer.Option(..., "--board", help="Inner corners COLSxROWS, e.g. 9x6."),
+    square_mm: float = typer.Option(..., "--square-mm", min=0.0, help="Square side in mm."),
+    out_path: Path = typer.Option(..., "--out", help="Calibration file to write."),
+    fmt: str = typer.Option("pomona", "--format", help="pomona or opencv."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Stereo calibration from checkerboard pairs (findChessboardCorners + stereoCalibrate)."""
+    import glob
+
+    from pomona.errors import InputError
+    from pomona.io import read_color, write_stereo_rig
+    from pomona.stereo.calibrate import calibrate_stereo
+
+    try:
+        cols, rows = (int(x) for x in board.lower().split("x"))
+    except ValueError:
+        raise InputError("--board", "COLSxROWS inner corners, e.g. 9x6", repr(board)) from None
+    if fmt not in ("pomona", "opencv"):
+        raise InputError("--format", "pomona or opencv", repr(fmt))
+    lefts, rights = sorted(glob.glob(left_glob)), sorted(glob.glob(right_glob))
+    if not lefts or len(lefts) != len(rights):
+        raise InputError(
+            "LEFT_GLOB/RIGHT_GLOB", "the same number (> 0) of images", f"{len(lefts)}/{len(rights)}"
+        )
+    cal = calibrate_stereo(
+        [read_color(p) for p in lefts],
+        [read_color(p) for p in rights],
+        board=(cols, rows),
+        square_m=square_mm / 1000.0,
+    )
+    write_stereo_rig(out_path, cal.rig, fmt=fmt)  # type: ignore[arg-type]
+    summary = {
+        "pairs_used": cal.n_used,
+        "pairs_given": cal.n_given,
+        "rms_px": cal.rms_px,
+        "baseline_m": cal.rig.baseline_m,
+        "out": str(out_path),
+    }
+    if json_:
+        print_json(summary)
+    else:
+        out.print(kv_table("calibrate stereo", summary))

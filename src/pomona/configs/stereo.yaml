@@ -1,0 +1,22 @@
+name: stereo
+description: >
+  002: a rectified (or calibrated) colour stereo pair → fruit recognised in both images (colour
+  threshold until the segmentation/deep detector lands) → window-zooming matching labels
+  (Algorithm 1) → NCC along the rows with the epipolar and ordering constraints, sub-pixel
+  disparity and a left–right check → triangulation (eq. 2) → fruit centres in the left camera frame.
+input: stereo
+stages:
+  - name: stereo-localise
+    params:
+      detector: colour
+      template: zoom          # "box": 002's previous method
+      target: union
+      ncc_threshold: 0.5
+      min_depth_m: 0.25
+      max_depth_m: 3.0
+      require_right_detection: true
+      ordering: true
+      subpixel: true
+      lr_check: false
+      lr_tol_px: 2.0
+      pyramid: false

@@ -1,0 +1,42 @@
+"""Stereo fruit localisation (002): window zooming, NCC epipolar matching, triangulation.
+
+``localise_pair(frame, detector=..., params=StereoParams())`` → :class:`~pomona.core.SceneResult`.
+See docs/stereo.md for the method, the choices made where 002's Algorithm 1 is ambiguous, and
+the evaluation (``pomona eval stereo``).
+"""
+
+from __future__ import annotations
+
+from pomona.stereo.detect import Detector, colour_detector, pad_boxes
+from pomona.stereo.localise import (
+    StereoBatchItem,
+    localise_pair,
+    localise_rectified,
+    pairs_from_folder,
+    run_stereo_batch,
+)
+from pomona.stereo.match import MATCH_STATUS, MatchOutcome, match_labels
+from pomona.stereo.ncc import ncc_brute_force, ncc_row_scores, search_row
+from pomona.stereo.params import StereoParams
+from pomona.stereo.zoom import ZoomResult, box_pixels, window_zoom
+
+__all__ = [
+    "MATCH_STATUS",
+    "Detector",
+    "MatchOutcome",
+    "StereoBatchItem",
+    "StereoParams",
+    "ZoomResult",
+    "box_pixels",
+    "colour_detector",
+    "localise_pair",
+    "localise_rectified",
+    "match_labels",
+    "ncc_brute_force",
+    "ncc_row_scores",
+    "pad_boxes",
+    "pairs_from_folder",
+    "run_stereo_batch",
+    "search_row",
+    "window_zoom",
+]

@@ -1,0 +1,250 @@
+"""002's experiments on synthetic stereo scenes: Table 2 (matching success under six conditions),
+Fig. 9 (localisation error by range) and the matching speed (§III-D).
+
+Scenes are ``stereo-orchard`` (parallel rig, 200 mm baseline, 1280×960, 002 §II-B). The detector
+is the ground truth's visible masks with boxes loosened by ``box_pad_frac`` (a detector's boxes
+are "not tangent to the target contour", 002 Fig. 4a), so the figures measure matching and
+triangulation, not recognition. A match is *correct* when the matched window's centre lies on
+the same fruit's box in the right image. Targets are the left fruit also visible in the right
+image (002's "pairs").
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.evaluate import position_error_by_range, stereo_match_rates
+from pomona.evaluate.position import FIG9_BIN_EDGES_M
+from pomona.stereo.baselines import sgbm_localise
+from pomona.stereo.detect import pad_boxes
+from pomona.stereo.localise import _grey, localise_rectified
+from pomona.stereo.params import StereoParams
+
+__all__ = ["METHODS", "PAPER_TABLE2", "bench_stereo", "run_stereo_eval"]
+
+PAPER_TABLE2: dict[str, tuple[int, float, float]] = {
+    "SFP": (217, 94.93, 85.71),
+    "SFN": (64, 79.69, 75.00),
+    "SBP": (303, 97.03, 91.75),
+    "SBN": (110, 88.18, 79.09),
+    "CP": (278, 96.40, 87.41),
+    "CN": (64, 81.25, 71.88),
+    "total": (1036, 93.44, 85.71),
+}
+"""002 Table 2: condition → (pairs, proposed %, previous %)."""
+
+METHODS: dict[str, StereoParams] = {
+    "previous": StereoParams(template="box", subpixel=False, lr_check=False),
+    "proposed": StereoParams(subpixel=False, lr_check=False),
+    "proposed+subpixel": StereoParams(subpixel=True, lr_check=False),
+    "proposed+subpixel+lr": StereoParams(subpixel=True, lr_check=True),
+    "proposed+subpixel+pyramid": StereoParams(subpixel=True, lr_check=False, pyramid=True),
+    "proposed+subpixel+lr+pyramid": StereoParams(subpixel=True, lr_check=True, pyramid=True),
+    "proposed+subpixel+masked": StereoParams(subpixel=True, lr_check=False, masked_refine=True),
+}
+"""The compared methods: 002's previous method (raw box template), Algorithm 1 as printed, and
+the two measured improvements."""
+
+
+def _scene_job(job: tuple[int, str, float | None, int | None, float, float]) -> dict[str, Any]:
+    """Render one scene and run every method on it; plain values only (picklable)."""
+    from pomona.synth import generate_scene, render_stereo
+
+    cv2.setNumThreads(1)
+    seed, condition, distance, n_fruits, scale, pad = job
+    over: dict[str, Any] = {"condition": condition, "resolution_scale": scale}
+    if distance is not None:
+        over["distance_m"] = distance
+    if n_fruits is not None:
+        over["n_fruits"] = n_fruits
+    s = render_stereo(generate_scene("stereo-orchard", seed=seed, **over))
+    frame = s.frame
+    shape = frame.left_rgb.shape[:2]
+    left = pad_boxes(s.truth_left, frac=pad, shape_hw=(int(shape[0]), int(shape[1])))
+    right = pad_boxes(s.truth_right, frac=pad, shape_hw=(int(shape[0]), int(shape[1])))
+    gl = _grey(frame.left_rgb)
+    gr = _grey(frame.right_rgb)
+    rig = frame.rig
+    cam = rig.left
+    lidx = np.asarray(s.truth_left.data["fruit_index"])
+    ridx = np.asarray(s.truth_right.data["fruit_index"])
+    rboxes = {int(k): np.asarray(right.xyxy_px[j]) for j, k in enumerate(ridx)}
+    target = np.array([int(k) in rboxes for k in lidx], dtype=bool)
+    truth_c = np.array([f.center_m for f in s.fruits]).reshape(-1, 3)
+    out: dict[str, Any] = {"condition": condition, "target": target.tolist(), "methods": {}}
+    out["truth_center_m"] = truth_c.tolist()
+    for name, params in METHODS.items():
+        res = localise_rectified(gl, gr, rig, left, right, params=params)
+        disp = res.match.disparity_px
+        labels = res.labels_xyxy_px
+        uc = 0.5 * (labels[:, 0] + labels[:, 2])
+        vc = 0.5 * (labels[:, 1] + labels[:, 3])
+        correct = np.zeros(len(lidx), dtype=bool)
+        feat_truth = np.full((len(lidx), 3), np.nan)
+        for i, k in enumerate(lidx):
+            if np.isfinite(disp[i]) and int(k) in rboxes:
+                b = rboxes[int(k)]
+                ur = uc[i] - disp[i]
+                correct[i] = bool(b[0] <= ur <= b[2] and b[1] <= vc[i] <= b[3])
+            u_i = int(np.clip(round(uc[i]), 0, shape[1] - 1))
+            v_i = int(np.clip(round(vc[i]), 0, shape[0] - 1))
+            z = float(s.depth_left_m[v_i, u_i])
+            if np.isfinite(z):
+                feat_truth[i] = ((uc[i] - cam.cx) * z / cam.fx, (vc[i] - cam.cy) * z / cam.fy, z)
+        out["methods"][name] = {
+            "correct": correct.tolist(),
+            "feature_m": np.where(np.isfinite(res.feature_m), res.feature_m, np.nan).tolist(),
+            "feature_truth_m": feat_truth.tolist(),
+            "center_m": res.centers_m.tolist(),
+        }
+    sg = sgbm_localise(gl, gr, rig, left, params=METHODS["proposed"])
+    bx = np.asarray(left.xyxy_px).reshape(-1, 4)
+    sg_correct = []
+    for i, k in enumerate(lidx):
+        ok = bool(np.isfinite(sg.disparity_px[i]) and int(k) in rboxes)
+        if ok:
+            b = rboxes[int(k)]
+            ur = 0.5 * (bx[i, 0] + bx[i, 2]) - sg.disparity_px[i]
+            ok = bool(b[0] <= ur <= b[2])
+        sg_correct.append(ok)
+    out["methods"]["sgbm"] = {
+        "correct": sg_correct,
+        "feature_m": sg.feature_m.tolist(),
+        "feature_truth_m": out["methods"]["previous"]["feature_truth_m"],
+        "center_m": sg.centers_m.tolist(),
+    }
+    return out
+
+
+def _map(
+    jobs: list[Any], fn: Callable[[Any], dict[str, Any]], workers: int
+) -> list[dict[str, Any]]:
+    if workers <= 1:
+        return [fn(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(fn, jobs))
+
+
+def _arr(rows: list[list[float]]) -> NDArray[np.float64]:
+    return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def bench_stereo(seed: int, scale: float, pad: float, repeats: int) -> dict[str, Any]:
+    """ms per pair on one thread for ~20 fruit: matching + triangulation, and SGBM."""
+    from pomona.synth import generate_scene, render_stereo
+
+    cv2.setNumThreads(1)
+    s = render_stereo(
+        generate_scene(
+            "stereo-orchard", seed=seed, condition="CN", n_fruits=20, resolution_scale=scale
+        )
+    )
+    shape = s.frame.left_rgb.shape[:2]
+    left = pad_boxes(s.truth_left, frac=pad, shape_hw=(int(shape[0]), int(shape[1])))
+    right = pad_boxes(s.truth_right, frac=pad, shape_hw=(int(shape[0]), int(shape[1])))
+    gl = _grey(s.frame.left_rgb)
+    gr = _grey(s.frame.right_rgb)
+    times: dict[str, float] = {}
+    for name, params in METHODS.items():
+        ts = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            localise_rectified(gl, gr, s.frame.rig, left, right, params=params)
+            ts.append(time.perf_counter() - t)
+        times[name] = 1e3 * float(np.median(ts))
+    ts = []
+    for _ in range(max(1, repeats // 5)):
+        t = time.perf_counter()
+        sgbm_localise(gl, gr, s.frame.rig, left, params=METHODS["proposed"])
+        ts.append(time.perf_counter() - t)
+    times["sgbm"] = 1e3 * float(np.median(ts))
+    return {
+        "n_fruits": len(left),
+        "resolution": f"{shape[1]}x{shape[0]}",
+        "threads": 1,
+        "ms_per_pair": times,
+        "ratio_to_sgbm": {k: v / times["sgbm"] for k, v in times.items() if k != "sgbm"},
+        "paper_ms": 2042.0,
+    }
+
+
+def run_stereo_eval(
+    *,
+    seed: int = 0,
+    quick: bool = False,
+    scenes_per_condition: int | None = None,
+    workers: int | None = None,
+    box_pad_frac: float = 0.1,
+) -> dict[str, Any]:
+    """Table 2, Fig. 9 and the timing in one JSON-able dict (see the module docstring).
+
+    ``quick`` renders at 1/4 resolution with one scene per condition and four ranges (seconds,
+    for tests); the default renders at 1280×960 (minutes)."""
+    scale = 0.25 if quick else 1.0
+    per = scenes_per_condition if scenes_per_condition is not None else 1
+    w = workers if workers is not None else max(1, min(4, (os.cpu_count() or 1)))
+    codes = ("SFP", "SFN", "SBP", "SBN", "CP", "CN")
+    jobs_t2 = [
+        (seed * 1000 + 10 * c + k, code, None, 10, scale, box_pad_frac)
+        for c, code in enumerate(codes)
+        for k in range(per)
+    ]
+    steps = [0.3, 0.7, 1.1, 1.5] if quick else [round(0.3 + 0.1 * i, 1) for i in range(14)]
+    jobs_f9 = [
+        (seed * 1000 + 500 + i, codes[i % 6], max(0.2, d - 0.15), 10, scale, box_pad_frac)
+        for i, d in enumerate(steps)
+    ]
+    t0 = time.perf_counter()
+    results = _map(jobs_t2 + jobs_f9, _scene_job, w)
+    render_s = time.perf_counter() - t0
+    t2_res = results  # every scene has a condition: all count for Table 2
+    table2: dict[str, Any] = {}
+    for name in (*METHODS, "sgbm"):
+        counts: dict[str, tuple[int, int]] = {}
+        for r in t2_res:
+            tgt = np.array(r["target"], dtype=bool)
+            ok = np.array(r["methods"][name]["correct"], dtype=bool) & tgt
+            n0, m0 = counts.get(r["condition"], (0, 0))
+            counts[r["condition"]] = (n0 + int(tgt.sum()), m0 + int(ok.sum()))
+        table2[name] = stereo_match_rates(counts).to_dict()
+    fig9: dict[str, Any] = {}
+    for name in (*METHODS, "sgbm"):
+        est_f, tru_f, est_c, tru_c = [], [], [], []
+        for r in results:
+            m = r["methods"][name]
+            ok = np.array(m["correct"], dtype=bool) & np.array(r["target"], dtype=bool)
+            est_f.append(_arr(m["feature_m"])[ok])
+            tru_f.append(_arr(m["feature_truth_m"])[ok])
+            est_c.append(_arr(m["center_m"])[ok])
+            tru_c.append(_arr(r["truth_center_m"])[ok])
+        ef, tf = np.concatenate(est_f), np.concatenate(tru_f)
+        keep = np.isfinite(tf).all(axis=1) & np.isfinite(ef).all(axis=1)
+        feat = position_error_by_range(ef[keep], tf[keep], bin_edges_m=FIG9_BIN_EDGES_M)
+        ec, tc = np.concatenate(est_c), np.concatenate(tru_c)
+        keep_c = np.isfinite(ec).all(axis=1)
+        cent = position_error_by_range(ec[keep_c], tc[keep_c], bin_edges_m=FIG9_BIN_EDGES_M)
+        fig9[name] = {"feature_point": feat.to_dict(), "fruit_centre": cent.to_dict()}
+    timing = bench_stereo(seed, scale, box_pad_frac, repeats=3 if quick else 11)
+    return {
+        "seed": seed,
+        "quick": quick,
+        "resolution_scale": scale,
+        "detector": f"ground-truth visible masks, boxes padded {box_pad_frac:.0%}",
+        "n_scenes": len(results),
+        "render_s": render_s,
+        "paper_table2": {
+            k: {"pairs": v[0], "proposed_pct": v[1], "previous_pct": v[2]}
+            for k, v in PAPER_TABLE2.items()
+        },
+        "table2": table2,
+        "fig9": fig9,
+        "timing": timing,
+    }

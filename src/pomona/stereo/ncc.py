@@ -1,0 +1,153 @@
+"""Normalised cross-correlation along an image row band (002 eq. 1).
+
+002 eq. 1 scores a disparity ``d`` by the zero-mean normalised cross-correlation of the M×N
+template around ``(u, v)`` in the left image with the M×N window around ``(u − d, v)`` in the right
+image. This is exactly OpenCV's ``TM_CCOEFF_NORMED``; restricting the search image to the rows of
+the template (the epipolar band of a rectified pair) and to the columns of the allowed disparity
+range makes one search a 1-D correlation, which OpenCV evaluates in O(M·N·D) with SIMD or via the
+DFT. :func:`ncc_brute_force` is the literal double sum of eq. 1, for tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pomona.errors import InputError, describe_array
+
+__all__ = [
+    "RowSearch",
+    "ncc_brute_force",
+    "ncc_row_scores",
+    "parabola_offset",
+    "search_row",
+]
+
+FLAT_STD = 1e-3
+"""Templates with a grey-value standard deviation below this are 'flat' (eq. 1 undefined)."""
+
+
+def ncc_brute_force(template: ArrayLike, window: ArrayLike) -> float:
+    """002 eq. 1 for one template and one window of the same shape (NaN if either is flat)."""
+    t = np.asarray(template, dtype=np.float64)
+    w = np.asarray(window, dtype=np.float64)
+    if t.shape != w.shape:
+        raise InputError("window", f"shape {t.shape} like the template", describe_array(w))
+    a = t - t.mean()
+    b = w - w.mean()
+    den = np.sqrt((a * a).sum()) * np.sqrt((b * b).sum())
+    if den <= 0:
+        return float("nan")
+    return float((a * b).sum() / den)
+
+
+def ncc_row_scores(
+    template: NDArray[np.uint8] | NDArray[np.float32], band: NDArray[np.uint8] | NDArray[np.float32]
+) -> NDArray[np.float32]:
+    """Eq. 1 for every horizontal position of ``template`` (h, w) in ``band`` (h, W ≥ w).
+
+    Returns:
+        (W − w + 1,) float32 scores; position ``k`` is the window at band columns ``k .. k+w−1``.
+    """
+    if template.ndim != 2 or band.ndim != 2 or template.shape[0] != band.shape[0]:
+        raise InputError(
+            "band", f"a 2-D band of the template's height {template.shape[0]}", describe_array(band)
+        )
+    if band.shape[1] < template.shape[1]:
+        raise InputError("band", f"at least {template.shape[1]} columns", describe_array(band))
+    res = cv2.matchTemplate(band, template, cv2.TM_CCOEFF_NORMED)
+    scores = np.asarray(res, dtype=np.float32).reshape(-1)
+    # windows with zero variance give inf/NaN in OpenCV: they do not match
+    scores[~np.isfinite(scores)] = -1.0
+    return scores
+
+
+def parabola_offset(s_left: float, s_peak: float, s_right: float) -> float:
+    """Sub-pixel offset in (−0.5, 0.5) of the vertex of the parabola through three equally spaced
+    scores around a discrete maximum (0 when the three are collinear)."""
+    den = s_left - 2.0 * s_peak + s_right
+    if not den < 0:
+        return 0.0
+    off = 0.5 * (s_left - s_right) / den
+    return float(min(0.5, max(-0.5, off)))
+
+
+@dataclass(frozen=True, slots=True)
+class RowSearch:
+    """The result of one template search along the epipolar row band.
+
+    Attributes:
+        disparity_px: best disparity (integer, or sub-pixel when refined); NaN when no allowed
+            disparity exists.
+        score: NCC at the best integer disparity (−1 when none).
+        disparities: (K,) the integer disparities scored (descending right-image column order).
+        scores: (K,) their NCC.
+    """
+
+    disparity_px: float
+    score: float
+    disparities: NDArray[np.int64]
+    scores: NDArray[np.float32]
+
+
+def search_row(
+    src: NDArray[np.uint8],
+    dst: NDArray[np.uint8],
+    window: tuple[int, int, int, int],
+    *,
+    d_min: int,
+    d_max: int,
+    sign: int = 1,
+    allowed: NDArray[np.bool_] | None = None,
+    subpixel: bool = True,
+) -> RowSearch:
+    """Find the template ``src[r0:r1+1, c0:c1+1]`` in ``dst`` along the same rows.
+
+    The window at disparity ``d`` in ``dst`` starts at column ``c0 − sign·d`` (``sign=1``: left →
+    right image, eq. 1; ``sign=−1``: right → left, for the left–right check).
+
+    Args:
+        src, dst: (H, W) uint8 grey images of a rectified pair.
+        window: inclusive pixel bounds ``(c0, r0, c1, r1)`` of the template in ``src``.
+        d_min, d_max: the disparity range searched (inclusive, pixels).
+        sign: +1 or −1, see above.
+        allowed: optional (d_max − d_min + 1,) mask of the disparities that may win (e.g. those
+            whose window centre lies on a fruit recognised in ``dst``), indexed by ``d − d_min``.
+        subpixel: refine the best disparity with a parabola through its neighbours' scores.
+    """
+    c0, r0, c1, r1 = window
+    tw = c1 - c0 + 1
+    width = dst.shape[1]
+    # dst start column for d: s = c0 − sign·d; keep 0 <= s and s + tw <= width
+    ds = np.arange(d_min, d_max + 1, dtype=np.int64)
+    starts = c0 - sign * ds
+    inside = (starts >= 0) & (starts + tw <= width)
+    if allowed is not None:
+        inside &= allowed
+    if not inside.any():
+        return RowSearch(float("nan"), -1.0, ds[:0], np.zeros(0, np.float32))
+    template = src[r0 : r1 + 1, c0 : c1 + 1]
+    valid = inside.copy()
+    scores = np.full(ds.shape, -1.0, dtype=np.float32)
+    # score each run of consecutive allowed disparities on its own narrow band (a run of
+    # disparities is a run of start columns, descending for sign = +1)
+    idx = np.flatnonzero(inside)
+    breaks = np.flatnonzero(np.diff(idx) != 1)
+    firsts = np.concatenate([[0], breaks + 1])
+    lasts = np.concatenate([breaks, [idx.size - 1]])
+    for a, b in zip(firsts.tolist(), lasts.tolist(), strict=True):
+        run = idx[a : b + 1]
+        lo = int(starts[run].min())
+        hi = int(starts[run].max())
+        res = ncc_row_scores(template, dst[r0 : r1 + 1, lo : hi + tw])  # k ↔ start lo + k
+        scores[run] = res[starts[run] - lo]
+    best = int(np.argmax(np.where(valid, scores, -np.inf)))
+    d_best = float(ds[best])
+    if subpixel and 0 < best < ds.size - 1 and valid[best - 1] and valid[best + 1]:
+        d_best += parabola_offset(
+            float(scores[best - 1]), float(scores[best]), float(scores[best + 1])
+        )
+    return RowSearch(d_best, float(scores[best]), ds, scores)

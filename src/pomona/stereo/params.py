@@ -1,0 +1,104 @@
+"""Parameters of the stereo localisation (002), one frozen object."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from pomona.errors import InputError
+
+__all__ = ["StereoParams"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class StereoParams:
+    """How :func:`pomona.stereo.localise_pair` matches and triangulates.
+
+    Attributes:
+        template: ``"zoom"`` — the window-zooming label (002 Algorithm 1); ``"box"`` — the raw
+            recognition box (002's "previous method", Table 2 right-hand columns).
+        target: pixels counted as target by window zooming (``"union"``: all fruit, 002;
+            ``"instance"``: only the box's own fruit).
+        ncc_threshold: minimum NCC (eq. 1) of an accepted match (002's "preset threshold"; the
+            paper gives no value).
+        min_depth_m, max_depth_m: the depth range searched; with the rig this is the disparity
+            range ``fx·B/max .. fx·B/min``.
+        require_right_detection: the matched window's centre must lie on a fruit recognised in
+            the right image (002: "if there were no fruits … in the right image … ignored").
+        right_box_tol_px: tolerance of that test (pixels around each right box).
+        ordering: enforce 002's ordering constraint (and one left fruit per right fruit).
+        subpixel: parabola refinement of the disparity (not in 002; measured in the eval).
+        lr_check: left–right consistency check (not in 002). Off by default: measured on the
+            synthetic Table 2 scenes it rejected more correct matches than wrong ones (pooled
+            success 66.3 % with it vs 76.7 % without, 193 targets).
+        lr_tol_px: largest disagreement of the backward search accepted by ``lr_check``.
+        surface_to_centre: the fruit centre lies this many radii behind the triangulated
+            feature point, along the viewing ray. Default (None): 0 for plain NCC — measured on
+            synthetic pairs, the NCC peak of a label holding the whole fruit locks onto its
+            silhouette, which lies at the depth of the centre (|d − d_centre| < 0.5 px); the
+            mask-restricted refinement measured the same (2/3 of a radius, the sphere's mean
+            surface offset, over-corrected by ~24 mm on unoccluded scenes).
+        masked_refine: refine the disparity by eq. 1 over the fruit's own mask pixels only,
+            ±``masked_radius_px`` around the NCC peak (not in 002: occluding leaves and the
+            background stop voting).
+        pyramid: coarse-to-fine search (not in 002; for speed): eq. 1 over the allowed range on
+            a pair downsampled 2^k times (k <= 3, the template's short side staying
+            >= ``pyramid_min_px``), then at full resolution over ±(2^k + 2) px of the peak.
+    """
+
+    template: Literal["zoom", "box"] = "zoom"
+    target: Literal["union", "instance"] = "union"
+    ncc_threshold: float = 0.5
+    min_depth_m: float = 0.25
+    max_depth_m: float = 3.0
+    require_right_detection: bool = True
+    right_box_tol_px: float = 4.0
+    ordering: bool = True
+    subpixel: bool = True
+    lr_check: bool = False
+    lr_tol_px: float = 2.0
+    surface_to_centre: float | None = None
+    masked_refine: bool = False
+    masked_radius_px: int = 6
+    pyramid: bool = False
+    pyramid_min_px: int = 12
+
+    def __post_init__(self) -> None:
+        if self.template not in ("zoom", "box"):
+            raise InputError("StereoParams.template", "'zoom' or 'box'", repr(self.template))
+        if self.target not in ("union", "instance"):
+            raise InputError("StereoParams.target", "'union' or 'instance'", repr(self.target))
+        if not -1.0 <= float(self.ncc_threshold) <= 1.0:
+            raise InputError(
+                "StereoParams.ncc_threshold", "a number in [-1, 1]", repr(self.ncc_threshold)
+            )
+        if not 0 < float(self.min_depth_m) < float(self.max_depth_m):
+            raise InputError(
+                "StereoParams.min_depth_m/max_depth_m",
+                "0 < min_depth_m < max_depth_m",
+                f"{self.min_depth_m}, {self.max_depth_m}",
+            )
+        if float(self.lr_tol_px) < 0 or float(self.right_box_tol_px) < 0:
+            raise InputError("StereoParams tolerances", "numbers >= 0", "a negative tolerance")
+
+    @property
+    def centre_offset_radii(self) -> float:
+        """The resolved ``surface_to_centre``."""
+        if self.surface_to_centre is not None:
+            return float(self.surface_to_centre)
+        return 0.0
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StereoParams:
+        """From a config mapping; unknown keys are refused."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InputError("stereo params", f"keys among {sorted(known)}", str(unknown))
+        return cls(**data)
+
+    def replace(self, **changes: Any) -> StereoParams:
+        """A copy with some fields changed."""
+        values = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        values.update(changes)
+        return StereoParams(**values)
