@@ -32,6 +32,7 @@ Conventions: ``docs/conventions.md``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -41,6 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from pomona.camera import depth_to_valid_points
+from pomona.camera._checks import check_depth_image
 from pomona.core import CameraIntrinsics, Transform
 from pomona.errors import InputError, describe_array
 
@@ -78,7 +80,8 @@ def _points(name: str, value: ArrayLike, *, min_rows: int = 1) -> F64:
     pts = np.asarray(value, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise InputError(name, "an (N, 3) array of points in metres", describe_array(value))
-    pts = pts[np.isfinite(pts).all(axis=1)]
+    if not math.isfinite(float(pts.sum())):  # a finite sum means every entry is finite
+        pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < min_rows:
         raise InputError(name, f"at least {min_rows} finite points", f"{len(pts)}")
     return pts
@@ -93,6 +96,75 @@ def _unit(name: str, value: ArrayLike) -> F64:
     return out
 
 
+def _median(x: F64) -> float:
+    """``np.median`` of a 1-D finite array, bit for bit, without its fixed overhead."""
+    n = x.shape[0]
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2.0)
+
+
+def _median_cols(pts: F64) -> F64:
+    """``np.median(pts, axis=0)`` of a finite (N, 3) array, bit for bit."""
+    return np.array([_median(pts[:, j]) for j in range(pts.shape[1])])
+
+
+def _cross(a: F64, b: F64) -> F64:
+    """``np.cross`` of two 3-vectors (same operations, same bits), without its overhead."""
+    return np.array(
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    )
+
+
+def _norm(v: F64) -> float:
+    """``np.linalg.norm`` of a 3-vector (``sqrt(v · v)``, same bits)."""
+    return math.sqrt(float(v.dot(v)))
+
+
+def _row_norms(x: F64) -> F64:
+    """``np.linalg.norm(x, axis=1)`` of an (N, 3) array, same bits (``sqrt`` of the squares
+    summed left to right), without numpy's slow reduction over a length-3 axis."""
+    a, b, c = x[:, 0], x[:, 1], x[:, 2]
+    out: F64 = np.sqrt(a * a + b * b + c * c)
+    return out
+
+
+def _mask_box(m: NDArray[np.bool_]) -> tuple[int, int, int, int] | None:
+    """``(r0, r1, c0, c1)``: the bounding box of a bool mask's True pixels, None if there are
+    none (cv2.boundingRect of the non-zero pixels)."""
+    u8 = np.ascontiguousarray(m).view(np.uint8)
+    x, y, w, h = cv2.boundingRect(u8)
+    if w == 0 or h == 0:
+        return None
+    return y, y + h, x, x + w
+
+
+def _valid_points(
+    depth: NDArray[Any], intrinsics: CameraIntrinsics, mask: NDArray[np.bool_]
+) -> F64:
+    """``depth_to_valid_points(depth, intrinsics, mask=mask)[0]`` as float64, bit for bit, but
+    with the rays of the selected pixels only: the per-camera ray grids that it caches are built
+    for the whole (cropped) image and a few crops per frame overflow that cache."""
+    if intrinsics.has_distortion or mask.shape != intrinsics.shape_hw:
+        pts, _ = depth_to_valid_points(depth, intrinsics, mask=mask)
+        return np.asarray(pts, dtype=np.float64)
+    d = check_depth_image("depth_m", depth, intrinsics)
+    v, u = np.nonzero(mask & (d > 0))  # row-major, as depth_to_valid_points
+    z = d[v, u]
+    out = np.empty((len(z), 3))
+    # the same float64 ray, rounded to float32, times the float32 depth, as the cached planes
+    out[:, 0] = ((u - intrinsics.cx) / intrinsics.fx).astype(np.float32) * z
+    out[:, 1] = ((v - intrinsics.cy) / intrinsics.fy).astype(np.float32) * z
+    out[:, 2] = z
+    return out
+
+
 # -- point cloud ------------------------------------------------------------------------------
 def reject_outliers(points_m: ArrayLike, *, k_mad: float = 3.0, min_band_m: float = 0.005) -> F64:
     """Drop points far from the cloud's robust centre (001: "outlier rejection" of ROI points).
@@ -103,15 +175,16 @@ def reject_outliers(points_m: ArrayLike, *, k_mad: float = 3.0, min_band_m: floa
     pts = _points("points_m", points_m)
     for _ in range(2):
         z = pts[:, 2]
-        med = float(np.median(z))
-        band = max(k_mad * 1.4826 * float(np.median(np.abs(z - med))), min_band_m)
-        keep = np.abs(z - med) <= band
-        if keep.sum() >= 4:
+        med = _median(z)
+        dz = np.abs(z - med)
+        band = max(k_mad * 1.4826 * _median(dz), min_band_m)
+        keep = dz <= band
+        if np.count_nonzero(keep) >= 4:
             pts = pts[keep]
-    d = np.linalg.norm(pts - np.median(pts, axis=0), axis=1)
-    md = float(np.median(d))
-    keep = d <= md + max(k_mad * 1.4826 * float(np.median(np.abs(d - md))), min_band_m)
-    out: F64 = pts[keep] if keep.sum() >= 4 else pts
+    d = _row_norms(pts - _median_cols(pts))
+    md = _median(d)
+    keep = d <= md + max(k_mad * 1.4826 * _median(np.abs(d - md)), min_band_m)
+    out: F64 = pts[keep] if np.count_nonzero(keep) >= 4 else pts
     return out
 
 
@@ -148,12 +221,24 @@ def fruit_points(
             f"a bool mask of the depth's shape {depth.shape} or a box (4,)",
             describe_array(m),
         )
-    if erode_px > 0 and m.any():
-        eroded = cv2.erode(m.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=erode_px)
-        if eroded.sum() >= 20:
-            m = eroded.astype(bool)
-    points, _ = depth_to_valid_points(depth, intrinsics, mask=m)
-    pts = np.asarray(points, dtype=np.float64)
+    # Work in the mask's bounding box plus a margin wider than the erosion reaches: the pixels
+    # beyond the box are False, so the erosion, the kept pixels and their (row-major) order are
+    # those of the full frame; the crop's intrinsics give the same rays (cx' = cx - x0 exactly).
+    bbox = _mask_box(m) if depth.shape == intrinsics.shape_hw else None
+    if bbox is not None:
+        pad = max(int(erode_px), 0) + 1
+        h, w = depth.shape
+        r0, r1 = max(0, bbox[0] - pad), min(h, bbox[1] + pad)
+        c0, c1 = max(0, bbox[2] - pad), min(w, bbox[3] + pad)
+        if (r0, r1, c0, c1) != (0, h, 0, w):
+            depth = depth[r0:r1, c0:c1]
+            m = m[r0:r1, c0:c1]
+            intrinsics = intrinsics.cropped(x0=c0, y0=r0, width=c1 - c0, height=r1 - r0)
+    if erode_px > 0 and bbox is not None:
+        eroded = cv2.erode(m.view(np.uint8), np.ones((3, 3), np.uint8), iterations=erode_px)
+        if np.count_nonzero(eroded) >= 20:
+            m = eroded.view(bool)
+    pts = _valid_points(depth, intrinsics, m)
     if max_points and len(pts) > max_points:  # even stride over the rows: same shape, less work
         pts = pts[:: -(-len(pts) // max_points)]
     if len(pts) < 4:
@@ -188,8 +273,14 @@ def stem_points(
     depth = np.asarray(depth_m)
     smask = np.asarray(stem_mask, dtype=bool)
     c = np.asarray(center_m, dtype=np.float64).reshape(3)
-    pts, _ = depth_to_valid_points(depth, intrinsics, mask=smask)
-    p = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    # only the stem pixels' bounding box matters: crop to it (the crop's intrinsics give the
+    # same rays, cx' = cx - x0 exactly), so the work grows with the stem, not the search window
+    bbox = _mask_box(smask) if depth.shape == smask.shape == intrinsics.shape_hw else None
+    if bbox is not None and (bbox[1] - bbox[0], bbox[3] - bbox[2]) != depth.shape:
+        r0, r1, c0, c1 = bbox
+        depth, smask = depth[r0:r1, c0:c1], smask[r0:r1, c0:c1]
+        intrinsics = intrinsics.cropped(x0=c0, y0=r0, width=c1 - c0, height=r1 - r0)
+    p = _valid_points(depth, intrinsics, smask).reshape(-1, 3)
     if len(p):
         p = p + stem_radius_m * p / np.linalg.norm(p, axis=1, keepdims=True)
     if rays_without_depth and _in_reach(p, c, radius_m, reach_m).sum() < min_depth_points:
@@ -214,7 +305,7 @@ def stem_points(
 
 
 def _in_reach(p: F64, c: F64, radius_m: float, reach_m: float) -> NDArray[np.bool_]:
-    dist = np.linalg.norm(p - c, axis=1)
+    dist = _row_norms(p - c)
     out: NDArray[np.bool_] = (dist >= 0.7 * radius_m) & (dist <= radius_m + reach_m)
     return out
 
@@ -232,18 +323,22 @@ def fit_sphere_fast(
     p = pts[::step]
     keep = np.ones(len(p), dtype=bool)
     c, r = p.mean(axis=0), 0.0
+    first = True
     for _ in range(3):
-        q = p[keep]
-        a = np.hstack([2.0 * q, np.ones((len(q), 1))])
+        q = p if first else p[keep]
+        a = np.empty((len(q), 4))
+        np.multiply(q, 2.0, out=a[:, :3])
+        a[:, 3] = 1.0
         sol, *_ = np.linalg.lstsq(a, np.einsum("ij,ij->i", q, q), rcond=None)
         c = sol[:3]
-        r = float(np.sqrt(max(float(sol[3] + c @ c), 1e-12)))
-        res = np.abs(np.linalg.norm(p - c, axis=1) - r)
-        mad = float(np.median(np.abs(res[keep] - np.median(res[keep]))))
+        r = math.sqrt(max(float(sol[3] + c @ c), 1e-12))
+        res = np.abs(_row_norms(p - c) - r)
+        rk = res if first else res[keep]
+        mad = _median(np.abs(rk - _median(rk)))
         new = res <= max(trim_m, 3.0 * 1.4826 * mad)
-        if new.sum() < 4 or np.array_equal(new, keep):
+        if np.count_nonzero(new) < 4 or np.array_equal(new, keep):
             break
-        keep = new
+        keep, first = new, False
     return c, r
 
 
@@ -289,15 +384,15 @@ def _signed_frame(v1: F64, v3_hint: F64, up: F64, view: F64) -> tuple[F64, F64, 
     if float(v1 @ up) < 0:
         v1 = -v1
     v3 = v3_hint - float(v3_hint @ v1) * v1
-    n3 = float(np.linalg.norm(v3))
+    n3 = _norm(v3)
     if n3 < 1e-9:  # v3 hint along v1: any perpendicular
-        v3 = np.cross(v1, [1.0, 0.0, 0.0] if abs(v1[0]) < 0.9 else [0.0, 1.0, 0.0])
-        n3 = float(np.linalg.norm(v3))
+        v3 = _cross(v1, np.array([1.0, 0.0, 0.0] if abs(v1[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        n3 = _norm(v3)
     v3 = v3 / n3
     if float(v3 @ view) < 0:
         v3 = -v3
-    v2 = np.cross(v1, v3)
-    v2 /= np.linalg.norm(v2)
+    v2 = _cross(v1, v3)
+    v2 /= _norm(v2)
     return v1, v2, v3
 
 
@@ -307,8 +402,11 @@ def fit_obb(points_m: ArrayLike, *, up: ArrayLike = IMAGE_UP) -> OrientedBox:
     The axes are sorted by decreasing eigenvalue and signed by the module's rule (v1 towards
     ``up``, v3 away from the camera, v2 = v1 × v3); the extents are the ranges of the points'
     projections on each axis. Refuses fewer than 4 finite points."""
-    pts = _points("points_m", points_m, min_rows=4)
-    upv = _unit("up", up)
+    return _fit_obb(_points("points_m", points_m, min_rows=4), _unit("up", up))
+
+
+def _fit_obb(pts: F64, upv: F64) -> OrientedBox:
+    """:func:`fit_obb` of already checked finite points (N ≥ 4, float64) and a unit ``up``."""
     mu = pts.mean(axis=0)
     q = pts - mu
     cov = q.T @ q / max(len(pts) - 1, 1)  # eq. 1
@@ -438,7 +536,7 @@ def estimate_pick_pose(
         raise InputError("method", f"one of {list(STEM_METHODS)}", repr(method))
     pts = _points("points_m", points_m, min_rows=4)
     upv = _unit("up", up)
-    obb = fit_obb(pts, up=upv)
+    obb = _fit_obb(pts, upv)
     if center_m is None or radius_m is None:
         from pomona.measure import fit_sphere_robust
 

@@ -22,6 +22,7 @@ from pomona.pick.pose import (
     STEM_METHODS,
     PickPose,
     StemMethod,
+    _mask_box,
     deflection_angles_deg,
     estimate_pick_pose,
     fit_sphere_fast,
@@ -81,7 +82,11 @@ def pick_fruits(
     and polar radii; without them a sphere is fitted to the points (``center_fit``: ``"fast"``,
     :func:`~pomona.pick.fit_sphere_fast`, or ``"ransac"``, :func:`pomona.measure.fit_sphere_robust`)
     and new fruits are made."""
-    depth = frame.require_depth()
+    # frame.require_depth() scans the whole frame for a finite pixel; any fruit point proves
+    # one, so the scan runs only where no fruit found depth (same errors, same order)
+    if frame.depth_m is None or detections.masks is None:
+        frame.require_depth()
+    depth = frame.depth_m if frame.depth_m is not None else frame.require_depth()
     intr = frame.require_intrinsics()
     if detections.masks is None:
         raise InputError("pick", "detections with instance masks", "boxes only")
@@ -89,24 +94,28 @@ def pick_fruits(
     by_id = {f.fruit_id: f for f in fruits}
     out: list[Fruit] = []
     poses: list[PickPose | None] = []
+    any_depth = False
     for i in range(len(detections)):
         base = by_id.get(i) or Fruit(fruit_id=i, box_xyxy_px=detections.xyxy_px[i], method="pick")
         # work in a crop around the fruit (and its stem's reach): cost per fruit, not per frame
         full_mask = detections.masks[i]
-        rows = np.flatnonzero(full_mask.any(axis=1))
-        cols = np.flatnonzero(full_mask.any(axis=0))
-        if rows.size == 0:
+        bbox = _mask_box(full_mask)
+        if bbox is None:
             poses.append(None)
             out.append(base)
             continue
-        pad = int(1.5 * max(rows[-1] - rows[0], cols[-1] - cols[0])) + 8
-        r0, r1 = max(0, rows[0] - pad), min(depth.shape[0], rows[-1] + pad + 1)
-        c0, c1 = max(0, cols[0] - pad), min(depth.shape[1], cols[-1] + pad + 1)
-        crop = (slice(r0, r1), slice(c0, c1))
-        sub_intr = intr.cropped(x0=int(c0), y0=int(r0), width=int(c1 - c0), height=int(r1 - r0))
-        sub_depth = depth[crop]
-        sub_mask = full_mask[crop]
-        pts = fruit_points(sub_depth, sub_intr, sub_mask, erode_px=erode_px)
+        # the fruit's own points need only its box and the erosion's reach (fruit_points would
+        # crop to the same window): a small, cheap crop
+        e = max(int(erode_px), 0) + 1
+        t0, t1 = max(0, bbox[0] - e), min(depth.shape[0], bbox[1] + e)
+        u0, u1 = max(0, bbox[2] - e), min(depth.shape[1], bbox[3] + e)
+        pts = fruit_points(
+            depth[t0:t1, u0:u1],
+            intr.cropped(x0=u0, y0=t0, width=u1 - u0, height=t1 - t0),
+            full_mask[t0:t1, u0:u1],
+            erode_px=erode_px,
+        )
+        any_depth = any_depth or len(pts) > 0
         if len(pts) < min_points:
             poses.append(None)
             out.append(base)
@@ -132,9 +141,15 @@ def pick_fruits(
         if stem_mask is not None and method != "pca" and method != "prior":
             # stem pixels inside the crop (1.5 × the fruit's size around it); stem_points keeps
             # those within reach of this fruit in 3D, which drops other fruit's stems
-            near = stem_mask[crop]
+            pad = int(1.5 * max(bbox[1] - 1 - bbox[0], bbox[3] - 1 - bbox[2])) + 8
+            r0, r1 = max(0, bbox[0] - pad), min(depth.shape[0], bbox[1] + pad)
+            c0, c1 = max(0, bbox[2] - pad), min(depth.shape[1], bbox[3] + pad)
+            near = stem_mask[r0:r1, c0:c1]
             if near.any():
-                sp = stem_points(sub_depth, sub_intr, near, center_m=center, radius_m=radius)
+                sub_intr = intr.cropped(x0=c0, y0=r0, width=c1 - c0, height=r1 - r0)
+                sp = stem_points(
+                    depth[r0:r1, c0:c1], sub_intr, near, center_m=center, radius_m=radius
+                )
         pose = estimate_pick_pose(
             pts,
             center_m=center,
@@ -153,6 +168,8 @@ def pick_fruits(
                 picking_point_m=pose.picking_point_m,
             )
         )
+    if not any_depth:
+        frame.require_depth()  # refuses a frame without a single valid depth pixel
     return tuple(out), tuple(poses)
 
 
