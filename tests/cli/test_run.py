@@ -77,3 +77,32 @@ def test_stereo_config_needs_a_rig(tmp_path: Path, capsys: pytest.CaptureFixture
     )
     assert code == 1
     assert "--rig" in err
+
+
+def test_run_closeshot_depth_finds_an_isolated_fruit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pomona.io import write_dataset
+
+    samples = [render_rgbd(generate_scene("isolated-fruit", seed=s)) for s in (0, 1)]
+    write_dataset(samples, tmp_path / "ds", format="pomona")
+    code, _, _ = _run(
+        capsys,
+        "run",
+        "--config",
+        "closeshot-depth",
+        str(tmp_path / "ds"),
+        "--out",
+        str(tmp_path / "o"),
+        "--json",
+    )
+    assert code == 0
+    results = {
+        r.frame_id: r for r in results_from_json((tmp_path / "o" / "results.json").read_text())
+    }
+    for sample in samples:
+        found = [f for f in results[sample.frame_id].fruits if f.center_m is not None]
+        assert len(found) == 1
+        truth = sample.fruits[0].center_m
+        assert truth is not None
+        assert float(((found[0].center_m - truth) ** 2).sum() ** 0.5) < 0.01  # type: ignore[operator]

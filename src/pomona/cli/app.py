@@ -42,6 +42,7 @@ from pomona.cli import (  # noqa: E402, F401
     bench,
     dataset,
     demo,
+    depthsphere,
     evaluate,
     info,
     picking,

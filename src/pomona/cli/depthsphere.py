@@ -1,0 +1,236 @@
+"""``pomona eval depthsphere`` (000 §4 tables on synthetic close shots) and
+``pomona bench depthsphere`` (ms per 640×480 depth frame, one thread)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+
+from pomona.cli._console import kv_table, out, print_json, table, track
+from pomona.cli.app import bench_app, eval_app
+
+__all__ = ["bench_depthsphere", "eval_depthsphere"]
+
+
+def _table2_report() -> dict[str, Any]:
+    from dataclasses import asdict
+
+    from pomona.depthsphere.cutting import TABLE2_ASSUMPTIONS, table2
+
+    return {"rows": [asdict(r) for r in table2()], "assumptions": list(TABLE2_ASSUMPTIONS)}
+
+
+def _show_table2(rep: dict[str, Any]) -> None:
+    rows = [
+        (
+            r["name"],
+            r["diameter_polar_mm"],
+            r["diameter_equatorial_mm"],
+            r["rho"],
+            r["paper_cutting_depth_mm"],
+            r["cutting_depth_mm"],
+            round(r["n1_at_l"], 1),
+            round(r["intersection_radius_mm"], 2),
+        )
+        for r in rep["rows"]
+    ]
+    out.print(
+        table(
+            "000 Table 2: minimum cutting depth L (eq. 5)",
+            ("variety", "Dp mm", "De mm", "ρ", "paper L mm", "ours L mm", "N1 at L", "R_C' mm"),
+            rows,
+        )
+    )
+    out.print("assumptions (000 leaves these open):")
+    for a in rep["assumptions"]:
+        out.print(f"  - {a}")
+
+
+def _show(rep: dict[str, Any]) -> None:
+    paper = rep["paper"]
+    methods = list(rep["methods"])
+    out.print(
+        kv_table(
+            "eval depthsphere",
+            {
+                "seed": rep["seed"],
+                "scale": rep["scale"],
+                "scenes": rep["scenes"],
+                "resolution": rep["resolution"],
+                "wall s": rep["wall_s"],
+                "dark depth = light depth → same results": rep["dark_equals_light"],
+                "methods": ", ".join(methods),
+            },
+        )
+    )
+    t4 = [
+        (
+            "paper",
+            *[
+                paper["table4"][k][c]
+                for k in ("fruit", "leaf")
+                for c in ("misrecognition", "miss", "success")
+            ],
+            paper["table4"]["total"]["success"],
+            None,
+        )
+    ]
+    for m in methods:
+        t = rep["methods"][m]["table4"]
+        t4.append(
+            (
+                m,
+                *[
+                    t[k][c]
+                    for k in ("fruit", "leaf")
+                    for c in ("misrecognition", "miss", "success")
+                ],
+                t["total"]["success"],
+                f"{t['leaf']['curled_misrecognition']} ({t['leaf']['curled_n']} curled)",
+            )
+        )
+    n4 = rep["methods"][methods[0]]["table4"]
+    out.print(
+        table(
+            f"Table 4: isolated objects ({n4['fruit']['n']} fruit, {n4['leaf']['n']} leaf scenes;"
+            " rates %)",
+            (
+                "",
+                "fruit mis",
+                "fruit miss",
+                "fruit ok",
+                "leaf mis",
+                "leaf miss",
+                "leaf ok",
+                "total ok",
+                "curled-leaf mis",
+            ),
+            t4,
+        )
+    )
+    rows5 = []
+    for name, (nf, ok, mis, miss, rate) in paper["table5"].items():
+        row: list[Any] = [name, f"{ok}/{nf}, {mis}, {miss}", rate]
+        for m in methods:
+            r = rep["methods"][m]["table5"][name]
+            row.append(f"{r['rate']} ({r['success']}/{r['fruits']}, mis {r['misrecognition']})")
+        rows5.append(row)
+    out.print(
+        table(
+            "Table 5: fruit–leaf collocations (success rate %, per fruit)",
+            ("collocation", "paper ok/n, mis, miss", "paper %", *methods),
+            rows5,
+        )
+    )
+    rows19 = []
+    m0 = methods[0]
+    for var, r0 in rep["methods"][m0]["fig19"].items():
+        row = [var, r0["cutting_depth_mm"]]
+        for m in methods:
+            r = rep["methods"][m]["fig19"][var]
+            row.append(
+                f"{r['little_light']['rate']} / {r['serious_light']['rate']}"
+                f" (dark {r['little_dark']['rate']} / {r['serious_dark']['rate']})"
+            )
+        rows19.append(row)
+    rows19.append(
+        [
+            "paper",
+            None,
+            *[f"{paper['fig19']['little']} / {paper['fig19']['serious']}"] * 1,
+            *[None] * (len(methods) - 1),
+        ]
+    )
+    out.print(
+        table(
+            "Fig. 19: six varieties, little / serious occlusion & adhesion (success % per fruit; "
+            "in brackets the dark re-renders of the first quarter of each cell, whose per-scene "
+            "results equal the light ones)",
+            ("variety", "L mm", *methods),
+            rows19,
+        )
+    )
+    rows_ob: list[Any] = [("paper", paper["on_branch"], None, None, None)]
+    for m in methods:
+        r = rep["methods"][m]["on_branch"]
+        r50 = rep["methods"][m]["on_branch_visible_50"]
+        rows_ob.append(
+            (m, r["rate"], f"{r['success']}/{r['fruits']}", r["misrecognition"], r50["rate"])
+        )
+    out.print(
+        table(
+            "On-branch scenes, 3–4 fruits (success % per fruit; target ≥ 85)",
+            ("", "success %", "ok/fruits", "misrecognitions", "success % (visible ≥ 50 %)"),
+            rows_ob,
+        )
+    )
+    out.print(
+        kv_table(
+            "ms per frame (median, in the evaluation; see `pomona bench depthsphere`)",
+            {m: rep["methods"][m]["ms_per_frame_median"] for m in methods},
+        )
+    )
+
+
+@eval_app.command("depthsphere")
+def eval_depthsphere(
+    seed: int = typer.Option(0, min=0, help="Base seed of every scene set."),
+    quick: bool = typer.Option(False, "--quick", help="One or two scenes per cell (for tests)."),
+    scale: float = typer.Option(
+        0.5,
+        min=0.01,
+        max=4.0,
+        help="Fraction of the paper's scene counts (1.0: Tables 3–4 counts, ~800 scenes).",
+    ),
+    workers: int = typer.Option(0, min=0, help="Rendering processes (0: up to 2)."),
+    table2_only: bool = typer.Option(
+        False, "--table2", help="Only 000 Table 2 (cutting depth from fruit size)."
+    ),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """000 §4 on synthetic F200 close shots: Tables 2, 4, 5, Fig. 19 and on-branch scenes, each
+    beside the paper's figures, for the paper's method (plane and sphere cuts) and the improved
+    variant."""
+    rep2 = _table2_report()
+    if table2_only:
+        if json_:
+            print_json({"table2": rep2})
+        else:
+            _show_table2(rep2)
+        return
+    from pomona.depthsphere.experiments import run_experiments
+
+    state: dict[str, Any] = {}
+
+    def progress(done: int, total: int) -> None:
+        if "it" not in state:
+            state["it"] = iter(track(range(total), description="scenes", total=total))
+        next(state["it"], None)
+
+    rep = run_experiments(
+        seed=seed,
+        scale=0.01 if quick else scale,
+        workers=workers or None,
+        progress=None if json_ else progress,
+    )
+    for _ in state.get("it", iter(())):
+        pass
+    rep["table2"] = rep2
+    if json_:
+        print_json(rep)
+        return
+    _show_table2(rep2)
+    _show(rep)
+
+
+@bench_app.command("depthsphere")
+def bench_depthsphere(
+    repeats: int = typer.Option(20, min=1, help="Timed calls per frame (median reported)."),
+    json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Depth-sphere recognition: ms per 640×480 depth frame on one thread (target ≤ 10 ms)."""
+    from pomona.cli.bench import show_benchmark
+    from pomona.depthsphere.bench import bench_recognise
+
+    show_benchmark("bench depthsphere", bench_recognise(repeats=repeats), json_=json_)

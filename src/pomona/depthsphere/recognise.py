@@ -1,0 +1,885 @@
+"""Close-shot fruit recognition from depth alone by depth-sphere cutting (000 §3).
+
+Steps (000 Fig. 8), each a pure function here:
+
+1. :func:`range_gate`: keep valid depth in the close-shot range 160–700 mm (000 §3.3.4, §5.2(2)).
+   The gate acts on z (the sensor's depth, measured from the focal plane as 000 §3.1 says).
+2. :func:`remove_thin_branches`: morphological opening with a disc as wide as the thickest
+   branch to remove ("fine column" point clouds, 000 §3.3.2), sized in millimetres at the median
+   depth of the gated points.
+3. :func:`cluster_aggregates`: connected components of the gated image, cut at depth jumps, i.e.
+   unconnected point-cloud aggregates (000 §3.3.2).
+4. :func:`split_isolated`: isolated (≤ N0 points) vs adhered aggregates (000 §3.3.2).
+5. :func:`closest_point`: the closest point A of an aggregate, ``A = P(min D, θ, φ)`` (eq. 1).
+6. :func:`cut_band`: the intersection curve of the depth sphere of radius ``R_C = R_A + L``
+   (eq. 2): the aggregate's points whose distance D lies within ``curve_width_mm / 2`` of R_C.
+   ``cut_mode="sphere"`` uses the ray length ``r = z·‖((u−cx)/fx, (v−cy)/fy, 1)‖`` (a true sphere
+   centred on the optical centre); ``"plane"`` uses z itself, which is what cutting the raw depth
+   image "without any conversion" (000 §3.1) really does: a plane parallel to the focal plane.
+7. :func:`curve_domains`: connected domains of the intersection curve with pixel count and
+   eccentricity (the ellipse with the same second central moments, as MATLAB ``regionprops``).
+8. :func:`double_threshold`: 000 eq. 6, ``E ≤ E0`` and ``A_N ≥ A(N0)``.
+9. Adhered aggregates are cut successively with increasing L (:func:`successive_cuts`) and the
+   curves of one object, nested circles with nearly the same centre, are merged (000 §3.3.3).
+
+Each recognised curve becomes one fruit: a sphere is fitted to the aggregate's points around it,
+which gives the 3D centre, the radius estimate and the fruit's visible mask.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal, overload
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.core.camera import CameraIntrinsics
+from pomona.core.detections import Detections
+from pomona.core.frames import RGBDFrame
+from pomona.errors import InputError, describe_array
+
+__all__ = [
+    "PAPER_PARAMS",
+    "AggregateInfo",
+    "CurveDomain",
+    "DepthSphereDebug",
+    "DepthSphereParams",
+    "closest_point",
+    "cluster_aggregates",
+    "curve_domains",
+    "cut_band",
+    "cut_distance_m",
+    "double_threshold",
+    "eccentricity_from_moments",
+    "improved_params",
+    "range_gate",
+    "recognise",
+    "recognise_frame",
+    "remove_thin_branches",
+    "split_isolated",
+    "successive_cuts",
+]
+
+CutMode = Literal["sphere", "plane"]
+F32 = NDArray[np.float32]
+F64 = NDArray[np.float64]
+B = NDArray[np.bool_]
+I32 = NDArray[np.int32]
+
+
+@dataclass(frozen=True, slots=True)
+class DepthSphereParams:
+    """Parameters of depth-sphere recognition. Defaults follow 000 where it gives a value; the
+    others are assumptions, marked so (000 gives no number for N0, E0 or A(N0)).
+
+    Args:
+        range_m: close-shot range gate on z, 160–700 mm (000 §3.3.4).
+        cut_mode: ``"plane"`` (default: z, what 000 computes, since it cuts the F200's depth,
+            "the distance between the detected point and the focal plane", without conversion,
+            §3.1) or ``"sphere"`` (ray length: the true depth sphere centred on the sensor that
+            000's figures draw).
+        cutting_depth_mm: cutting depth L (eq. 2); 5 mm is Table 2's value for the Jiangxinzhou
+            tangerine, the paper's main variety. Use :func:`~pomona.depthsphere.cutting.
+            paper_cutting_depth_mm` for the others.
+        curve_width_mm: thickness of the intersection curve in D (assumed: 2 mm, two 1-mm depth
+            steps of the F200's millimetre depth).
+        e0: eccentricity threshold E0 of eq. 6. Assumed 0.90: the eccentricity of a half circle is
+            √(1 − (1/2 − 4/π²)/(1/2)) = 0.900, so E ≤ 0.90 accepts the "incomplete intersection
+            curve (≥ 50 %)" of 000 §4.1 and rejects flatter arcs and lines (leaves).
+        min_curve_px: pixel threshold A(N0) of eq. 6 as a fixed number, or None (default) for
+            000 §4.1's rule: "according to Formula (5), the depth points of the double
+            thresholding of the incomplete intersection curve (≥ 50 %) can be determined", i.e.
+            ``A = incomplete_fraction · N1(fruit_radius_mm, L, R_A)`` with N1 from eq. 5 for
+            this camera at the aggregate's closest distance R_A (k_a = 0.8).
+        fruit_radius_mm: the fruit radius R of that rule (27.5 mm: Jiangxinzhou tangerine,
+            equatorial diameter 55.0 mm, Table 2).
+        incomplete_fraction: the "≥ 50 %" of the rule.
+        curve: ``"contour"`` (the one-pixel curve where the sphere crosses the surface, what
+            eq. 4 counts) or ``"band"`` (points within ``curve_width_mm`` of the sphere).
+        n0_points: N0, aggregates with more points are adhered (assumed 20 000: an isolated
+            fruit at 200–500 mm covers 2 000–20 000 pixels of the F200).
+        jump_mm: depth step between neighbouring pixels that separates aggregates (assumed).
+        jump_footprints: ... or this many pixel footprints z/f, whichever is larger (assumed).
+        branch_width_mm: opening width for thin-branch removal (assumed 8 mm).
+        min_aggregate_px: aggregates smaller than this are dropped (assumed).
+        successive_step_mm: step of the successive cuts of adhered aggregates (default: the
+            curve width, so the curves tile the aggregate's depth range).
+        max_cut_depth_mm: the successive cuts stop this far behind the closest point (assumed).
+        merge_fraction: curves whose centres are closer than this × the larger curve radius are
+            merged as one object (000 §3.3.3 "special position relations"; assumed 0.5).
+        max_circle_rms: a passing curve is placed (merged, turned into a fruit) only if a circle
+            fits it to this RMS fraction of its radius (assumed 0.25).
+        radius_range_mm: when set, a fruit whose fitted radius is outside is dropped (not in
+            000; see :func:`improved_params`).
+        all_successive: cut every aggregate successively, isolated ones too (not in 000).
+    """
+
+    range_m: tuple[float, float] = (0.16, 0.70)
+    cut_mode: CutMode = "plane"
+    cutting_depth_mm: float = 5.0
+    curve_width_mm: float = 2.0
+    e0: float = 0.90
+    min_curve_px: int | None = None
+    fruit_radius_mm: float = 27.5
+    incomplete_fraction: float = 0.5
+    curve: Literal["contour", "band"] = "contour"
+    n0_points: int = 20_000
+    jump_mm: float = 6.0
+    jump_footprints: float = 6.0
+    branch_width_mm: float = 8.0
+    min_aggregate_px: int = 150
+    successive_step_mm: float | None = None
+    max_cut_depth_mm: float = 120.0
+    merge_fraction: float = 0.5
+    max_circle_rms: float = 0.25
+    radius_range_mm: tuple[float, float] | None = None
+    all_successive: bool = False
+
+    def __post_init__(self) -> None:
+        lo, hi = (float(x) for x in self.range_m)
+        if not (0 < lo < hi):
+            raise InputError(
+                "DepthSphereParams.range_m", "0 < min < max metres", repr(self.range_m)
+            )
+        if self.cut_mode not in ("sphere", "plane"):
+            raise InputError("DepthSphereParams.cut_mode", "'sphere' or 'plane'", self.cut_mode)
+        for name in ("cutting_depth_mm", "curve_width_mm", "max_cut_depth_mm"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0:
+                raise InputError(f"DepthSphereParams.{name}", "a number > 0", repr(v))
+        if not 0 < float(self.e0) <= 1:
+            raise InputError("DepthSphereParams.e0", "0 < E0 <= 1", repr(self.e0))
+
+    @property
+    def step_mm(self) -> float:
+        return float(self.successive_step_mm or self.curve_width_mm)
+
+
+PAPER_PARAMS = DepthSphereParams()
+"""000's method with the paper's values (and the stated assumptions where it has none)."""
+
+
+def improved_params(base: DepthSphereParams = PAPER_PARAMS) -> DepthSphereParams:
+    """Changes beyond 000, measured by ``pomona eval depthsphere``: every aggregate is cut
+    successively (an isolated-looking aggregate may hide a second fruit behind the first), and a
+    curve is a fruit only if the sphere fitted around it has a citrus-sized radius (15–60 mm)."""
+    return replace(base, all_successive=True, radius_range_mm=(15.0, 60.0))
+
+
+# =================================================================================================
+# steps
+# =================================================================================================
+@functools.lru_cache(maxsize=8)
+def _ray_norm(intr: CameraIntrinsics) -> F32:
+    u = (np.arange(intr.width, dtype=np.float64) - intr.cx) / intr.fx
+    v = (np.arange(intr.height, dtype=np.float64) - intr.cy) / intr.fy
+    norm = np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2).astype(np.float32)
+    norm.setflags(write=False)
+    return norm
+
+
+def _check_inputs(depth_m: Any, intrinsics: Any, name: str = "depth_m") -> F32:
+    if intrinsics is None:
+        raise InputError(f"{name} intrinsics", "camera intrinsics", "None")
+    if not isinstance(intrinsics, CameraIntrinsics):
+        raise InputError(f"{name} intrinsics", "CameraIntrinsics", type(intrinsics).__name__)
+    depth = np.asarray(depth_m)
+    if depth.ndim != 2 or depth.dtype.kind != "f":
+        raise InputError(name, "float z-depth in metres of shape (H, W)", describe_array(depth))
+    if depth.shape != intrinsics.shape_hw:
+        raise InputError(
+            name, f"shape {intrinsics.shape_hw} like the intrinsics", describe_array(depth)
+        )
+    depth = depth.astype(np.float32, copy=False)
+    if not np.isfinite(depth).any():
+        raise InputError(name, "at least one valid depth pixel", "all pixels invalid")
+    return depth
+
+
+def range_gate(depth_m: F32, *, range_m: tuple[float, float] = (0.16, 0.70)) -> B:
+    """Pixels with valid z inside the close-shot range (000 §3.3.4, first step of Fig. 8)."""
+    with np.errstate(invalid="ignore"):
+        out: B = (depth_m >= range_m[0]) & (depth_m <= range_m[1])
+    return out
+
+
+def cut_distance_m(depth_m: F32, intrinsics: CameraIntrinsics, *, mode: CutMode) -> F32:
+    """The distance D that the depth sphere cuts: ray length (``"sphere"``) or z (``"plane"``)."""
+    if mode == "plane":
+        return depth_m
+    out: F32 = np.multiply(depth_m, _ray_norm(intrinsics), dtype=np.float32)
+    return out
+
+
+def remove_thin_branches(mask: B, *, width_px: float) -> B:
+    """Morphological opening with a disc of ``width_px``: structures thinner than it (branches,
+    twigs, stems, leaf margins) go, fruit and leaf blades stay (000 §3.3.2)."""
+    k = round(width_px)
+    if k < 2:
+        return mask
+    k += 1 - k % 2
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    opened = cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_OPEN, kernel)
+    out: B = opened.astype(bool)
+    return out
+
+
+def _components(
+    depth_m: F32,
+    mask: B,
+    *,
+    fx_px: float,
+    jump_mm: float,
+    jump_footprints: float,
+    min_points: int,
+) -> tuple[I32, NDArray[np.int32], NDArray[np.int64]]:
+    """cv2 labels, their stats and the ids of the components kept (see cluster_aggregates)."""
+    z = np.where(mask, depth_m, np.float32(0.0)).astype(np.float32, copy=False)
+    thr = np.maximum(np.float32(jump_mm / 1000.0), z * np.float32(jump_footprints / fx_px))
+    dx = cv2.absdiff(z[:, 1:], z[:, :-1]) > thr[:, 1:]
+    dx &= mask[:, 1:] & mask[:, :-1]
+    dy = cv2.absdiff(z[1:, :], z[:-1, :]) > thr[1:, :]
+    dy &= mask[1:, :] & mask[:-1, :]
+    fg = mask.copy()
+    fg[:, 1:] &= ~dx
+    fg[:, :-1] &= ~dx
+    fg[1:, :] &= ~dy
+    fg[:-1, :] &= ~dy
+    _n, labels, stats, _ = cv2.connectedComponentsWithStats(
+        fg.view(np.uint8), connectivity=4, ltype=cv2.CV_32S
+    )
+    keep = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= min_points)
+    keep = keep[keep > 0].astype(np.int64)
+    return np.asarray(labels, dtype=np.int32), np.asarray(stats, dtype=np.int32), keep
+
+
+def cluster_aggregates(
+    depth_m: F32,
+    mask: B,
+    *,
+    fx_px: float,
+    jump_mm: float = 6.0,
+    jump_footprints: float = 6.0,
+    min_points: int = 150,
+) -> tuple[I32, int]:
+    """Unconnected point-cloud aggregates (000 §3.3.2): 4-connected components of ``mask`` with
+    pixels at a depth jump to a neighbour (more than ``max(jump_mm, jump_footprints·z/f)``)
+    removed. Components under ``min_points`` are dropped.
+
+    Returns:
+        (labels, n): (H, W) int32 labels 1..n, 0 for no aggregate.
+    """
+    labels, stats, keep = _components(
+        depth_m,
+        mask,
+        fx_px=fx_px,
+        jump_mm=jump_mm,
+        jump_footprints=jump_footprints,
+        min_points=min_points,
+    )
+    remap = np.zeros(stats.shape[0], dtype=np.int32)
+    remap[keep] = np.arange(1, keep.size + 1, dtype=np.int32)
+    out: I32 = remap[labels]
+    return out, int(keep.size)
+
+
+def split_isolated(point_counts: NDArray[np.integer[Any]], *, n0: int) -> B:
+    """True for isolated aggregates (≤ N0 points), False for adhered ones (000 §3.3.2)."""
+    out: B = np.asarray(point_counts) <= n0
+    return out
+
+
+def closest_point(distance: F32 | F64) -> tuple[int, float]:
+    """Index and distance of the closest point A of an aggregate's distances (000 eq. 1)."""
+    i = int(np.argmin(distance))
+    return i, float(distance[i])
+
+
+def cut_band(distance: F32 | F64, *, radius: float, width: float) -> B:
+    """The intersection curve with the depth sphere of radius R_C (eq. 2): distances within
+    ``width / 2`` of it."""
+    out: B = np.abs(distance - radius) <= width / 2
+    return out
+
+
+def eccentricity_from_moments(mu20: F64, mu02: F64, mu11: F64) -> F64:
+    """Eccentricity of the ellipse with these second central moments (per pixel, MATLAB's
+    ``regionprops`` convention incl. its 1/12 pixel term): 0 for a circle, → 1 for a line."""
+    a = mu20 + 1 / 12
+    c = mu02 + 1 / 12
+    common = np.sqrt(((a - c) / 2) ** 2 + mu11**2)
+    lam1 = (a + c) / 2 + common
+    lam2 = (a + c) / 2 - common
+    out: F64 = np.sqrt(np.clip(1 - lam2 / np.maximum(lam1, 1e-12), 0.0, 1.0))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class CurveDomain:
+    """One connected domain of an intersection curve, with its eq. 6 features and circle fit."""
+
+    cut_radius_m: float
+    cut_depth_mm: float
+    pixel_count: int
+    eccentricity: float
+    centroid_px: tuple[float, float]
+    circle_px: tuple[float, float, float]
+    circle_rms_px: float
+    passed: bool
+    us: NDArray[np.int32] = field(repr=False)
+    vs: NDArray[np.int32] = field(repr=False)
+
+
+def _fit_circle(us: F64, vs: F64) -> tuple[tuple[float, float, float], float]:
+    """Algebraic (Kåsa) circle fit: (centre u, centre v, radius) in pixels and the RMS radial
+    residual."""
+    mu, mv = float(us.mean()), float(vs.mean())
+    x, y = us - mu, vs - mv
+    a = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    cu, cv = sol[0] / 2, sol[1] / 2
+    r = math.sqrt(max(float(sol[2] + cu * cu + cv * cv), 0.0))
+    rms = float(np.sqrt(np.mean((np.hypot(x - cu, y - cv) - r) ** 2)))
+    return (float(cu + mu), float(cv + mv), r), rms
+
+
+def curve_domains(
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    *,
+    e0: float,
+    min_px: int,
+    cut_radius_m: float = 0.0,
+    cut_depth_mm: float = 0.0,
+) -> list[CurveDomain]:
+    """8-connected domains of the curve pixels ``(us, vs)`` with pixel count A_N, eccentricity E
+    and whether they pass eq. 6 (:func:`double_threshold`)."""
+    if us.size == 0:
+        return []
+    u0, v0 = int(us.min()), int(vs.min())
+    w, h = int(us.max()) - u0 + 1, int(vs.max()) - v0 + 1
+    img = np.zeros((h, w), dtype=np.uint8)
+    lu, lv = us - u0, vs - v0
+    img[lv, lu] = 1
+    n, labels = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
+    lab = labels[lv, lu]
+    cnt = np.bincount(lab, minlength=n).astype(np.float64)
+    fu, fv = lu.astype(np.float64), lv.astype(np.float64)
+    su = np.bincount(lab, fu, n)
+    sv = np.bincount(lab, fv, n)
+    suu = np.bincount(lab, fu * fu, n)
+    svv = np.bincount(lab, fv * fv, n)
+    suv = np.bincount(lab, fu * fv, n)
+    safe = np.maximum(cnt, 1)
+    mu, mv = su / safe, sv / safe
+    ecc = eccentricity_from_moments(
+        suu / safe - mu * mu, svv / safe - mv * mv, suv / safe - mu * mv
+    )
+    ok = double_threshold(ecc, cnt, e0=e0, min_px=min_px)
+    out = []
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(n + 1))
+    for k in range(1, n):
+        if cnt[k] < max(min_px, 6) and not ok[k]:
+            continue
+        idx = order[bounds[k] : bounds[k + 1]]
+        du, dv = us[idx], vs[idx]
+        if ok[k]:
+            circle, rms = _fit_circle(du.astype(np.float64), dv.astype(np.float64))
+        else:
+            circle, rms = (float(mu[k] + u0), float(mv[k] + v0), 0.0), 0.0
+        out.append(
+            CurveDomain(
+                cut_radius_m=cut_radius_m,
+                cut_depth_mm=cut_depth_mm,
+                pixel_count=int(cnt[k]),
+                eccentricity=float(ecc[k]),
+                centroid_px=(float(mu[k] + u0), float(mv[k] + v0)),
+                circle_px=circle,
+                circle_rms_px=rms,
+                passed=bool(ok[k]),
+                us=du,
+                vs=dv,
+            )
+        )
+    return out
+
+
+def double_threshold(
+    eccentricity: F64, pixel_count: F64, *, e0: float = 0.90, min_px: int = 25
+) -> B:
+    """000 eq. 6: a curve domain is a fruit's if ``E ≤ E0`` and ``A_N ≥ A(N0)``."""
+    out: B = (eccentricity <= e0) & (pixel_count >= min_px)
+    return out
+
+
+def neighbour_max_distance(distance: F32, labels: I32) -> F32:
+    """For each pixel, the largest D among itself and its 4-neighbours in an aggregate (0 if
+    none).
+
+    A pixel p lies on the intersection curve of the depth sphere of radius R_C when
+    ``D_p ≤ R_C < max D(neighbours)``: the sphere passes between p and a neighbour, so the curve is
+    the one-pixel contour of the cap ``D ≤ R_C`` inside the aggregate (:func:`contour_pixels`).
+    Aggregates are 4-connected components, so 4-neighbours that are both labelled share the label
+    and one max filter over the labelled pixels serves every aggregate."""
+    d = np.where(labels > 0, distance, np.float32(0.0)).astype(np.float32, copy=False)
+    out: F32 = np.asarray(cv2.dilate(d, _CROSS), dtype=np.float32)
+    return out
+
+
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
+def contour_pixels(distance: F32, neighbour_max: F32, *, radius: float) -> B:
+    """The one-pixel intersection curve of the depth sphere of radius R_C (eq. 2): points inside
+    the sphere with a neighbour outside it. Its length in pixels is what eq. 4 counts (N1)."""
+    out: B = (distance <= radius) & (neighbour_max > radius)
+    return out
+
+
+def successive_cuts(
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    distance: F32,
+    *,
+    r_a: float,
+    first_depth_m: float,
+    step_m: float,
+    width_m: float,
+    max_depth_m: float,
+    e0: float,
+    min_px: int | Callable[[float], int],
+    neighbour_max: F32 | None = None,
+) -> list[CurveDomain]:
+    """Cut an aggregate's points with depth spheres of radius ``R_A + L``, ``R_A + L + step`` …
+    up to ``R_A + max_depth`` (000 §3.3.3, Fig. 7c) and return every curve domain. With a single
+    cut (``max_depth ≤ first_depth``) this is the isolated-aggregate case.
+
+    The curve of a cut is the one-pixel contour (:func:`contour_pixels`) when ``neighbour_max``
+    is given, else the band ``|D − R_C| ≤ width / 2`` (:func:`cut_band`). ``min_px`` is A(N0),
+    a number or a function of the cut's depth-sphere radius R_C (metres)."""
+    out: list[CurveDomain] = []
+    n_cuts = max(math.floor((max_depth_m - first_depth_m) / step_m + 1e-9) + 1, 1)
+    d_max = float(distance.max())
+    if neighbour_max is not None and n_cuts > 1:
+        # every pixel is on the curves of the cuts R_C with D ≤ R_C < max D(neighbours): list
+        # (pixel, cut) pairs once instead of testing every pixel at every cut
+        base = r_a + first_depth_m
+        lo = np.maximum(np.ceil((distance.astype(np.float64) - base) / step_m), 0)
+        hi = np.minimum(np.ceil((neighbour_max.astype(np.float64) - base) / step_m) - 1, n_cuts - 1)
+        reps = np.maximum(hi - lo + 1, 0).astype(np.int64)
+        src = np.flatnonzero(reps)
+        if src.size == 0:
+            return out
+        reps_s = reps[src]
+        pix = np.repeat(src, reps_s)
+        start = np.repeat(np.cumsum(reps_s) - reps_s, reps_s)
+        ks = np.repeat(lo[src].astype(np.int64), reps_s) + (np.arange(pix.size) - start)
+        order = np.argsort(ks, kind="stable")
+        pix, ks = pix[order], ks[order]
+        bounds = np.searchsorted(ks, np.arange(n_cuts + 1))
+        for k in range(n_cuts):
+            part = pix[bounds[k] : bounds[k + 1]]
+            if part.size == 0:
+                continue
+            rc = base + k * step_m
+            a_min = min_px(rc) if callable(min_px) else int(min_px)
+            if part.size < a_min:
+                continue
+            out.extend(
+                curve_domains(
+                    us[part],
+                    vs[part],
+                    e0=e0,
+                    min_px=a_min,
+                    cut_radius_m=rc,
+                    cut_depth_mm=(first_depth_m + k * step_m) * 1000,
+                )
+            )
+        return out
+    for k in range(n_cuts):
+        rc = r_a + first_depth_m + k * step_m
+        if rc > d_max:
+            break
+        a_min = min_px(rc) if callable(min_px) else int(min_px)
+        if neighbour_max is not None:
+            on = contour_pixels(distance, neighbour_max, radius=rc)
+        else:
+            on = cut_band(distance, radius=rc, width=width_m)
+        part = np.flatnonzero(on)
+        if part.size < a_min:
+            continue
+        out.extend(
+            curve_domains(
+                us[part],
+                vs[part],
+                e0=e0,
+                min_px=a_min,
+                cut_radius_m=rc,
+                cut_depth_mm=(first_depth_m + k * step_m) * 1000,
+            )
+        )
+    return out
+
+
+def _merge(domains: list[CurveDomain], frac: float, max_rms: float) -> list[list[CurveDomain]]:
+    """Group the passing curves of one object (000 §3.3.3 "special position relations"): taken
+    in order of cutting depth, a curve joins the first group whose first curve has nearly the
+    same centre (closer than ``frac`` × the larger radius), else it starts a group. Curves that
+    are no circle (RMS radial residual over ``max_rms`` × radius, e.g. two fruits' curves joined
+    into a figure eight) cannot be placed and are left out."""
+    good = [
+        d
+        for d in domains
+        if d.passed and d.circle_px[2] > 0 and d.circle_rms_px <= max_rms * d.circle_px[2]
+    ]
+    good.sort(key=lambda d: d.cut_depth_mm)
+    groups: list[list[CurveDomain]] = []
+    for d in good:
+        u, v, r = d.circle_px
+        for g in groups:
+            u0, v0, r0 = g[0].circle_px
+            if math.hypot(u - u0, v - v0) <= frac * max(r, r0, 1.0):
+                g.append(d)
+                break
+        else:
+            groups.append([d])
+    return groups
+
+
+def _fit_sphere(p: F64) -> tuple[F64, float]:
+    a = np.column_stack([2 * p, np.ones(len(p))])
+    b = np.einsum("ij,ij->i", p, p)
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    c = sol[:3]
+    r2 = float(sol[3] + c @ c)
+    return c, math.sqrt(max(r2, 0.0))
+
+
+@dataclass(frozen=True, slots=True)
+class _Fruit:
+    mask_idx: NDArray[np.intp]
+    center_px: tuple[float, float]
+    radius_px: float
+    center_m: F64
+    radius_mm: float
+    eccentricity: float
+    curve_px: int
+    n_curves: int
+    cut_depth_mm: float
+    aggregate: int
+
+
+def _fruit_from_group(
+    group: list[CurveDomain],
+    pts: F64,
+    dist: F32,
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    intr: CameraIntrinsics,
+    aggregate: int,
+) -> _Fruit | None:
+    best = max(group, key=lambda d: d.circle_px[2])
+    cu, cv, r_px = best.circle_px
+    rc = best.cut_radius_m
+    # cap: aggregate points inside the curve and in front of the cut
+    inside = ((us - cu) ** 2 + (vs - cv) ** 2 <= (r_px + 1.0) ** 2) & (dist <= rc + 1e-3)
+    if inside.sum() < 6:
+        return None
+    front = float(dist[inside].min())
+    depth_in = max(rc - front, 1e-3)
+    r_ring_m = r_px * rc / intr.fx
+    radius = (r_ring_m**2 + depth_in**2) / (2 * depth_in)  # inverse of eq. 3 (plane limit)
+    radius = float(np.clip(radius, 0.01, 0.08))
+    ray = np.array([(cu - intr.cx) / intr.fx, (cv - intr.cy) / intr.fy, 1.0])
+    ray /= np.linalg.norm(ray)
+    centre = ray * (front + radius)
+    sel = np.zeros(len(us), dtype=bool)
+    for _ in range(3):
+        d = np.linalg.norm(pts - centre, axis=1)
+        tol = max(0.003, 0.15 * radius)
+        sel = np.abs(d - radius) < tol
+        if sel.sum() < 12:
+            break
+        c_new, r_new = _fit_sphere(pts[sel])
+        if not (0.005 < r_new < 0.12) or np.linalg.norm(c_new - centre) > radius:
+            break
+        centre, radius = c_new, r_new
+    d = np.linalg.norm(pts - centre, axis=1)
+    sel = np.abs(d - radius) < max(0.003, 0.15 * radius)
+    if sel.sum() < 6:
+        sel = inside
+    z = float(centre[2])
+    cpx = (
+        float(intr.fx * centre[0] / z + intr.cx) if z > 0 else cu,
+        float(intr.fy * centre[1] / z + intr.cy) if z > 0 else cv,
+    )
+    return _Fruit(
+        mask_idx=np.flatnonzero(sel),
+        center_px=cpx,
+        radius_px=float(intr.fx * radius / max(z, 1e-6)),
+        center_m=centre,
+        radius_mm=radius * 1000,
+        eccentricity=min(g.eccentricity for g in group),
+        curve_px=sum(g.pixel_count for g in group),
+        n_curves=len(group),
+        cut_depth_mm=best.cut_depth_mm,
+        aggregate=aggregate,
+    )
+
+
+def _pixel_threshold(p: DepthSphereParams, intr: CameraIntrinsics) -> int | Callable[[float], int]:
+    """A(N0) of eq. 6: fixed, or ``incomplete_fraction · N1`` of eq. 5 at the cut (000 §4.1)."""
+    if p.min_curve_px is not None:
+        return int(p.min_curve_px)
+    from pomona.depthsphere.cutting import curve_points_n1
+
+    fov = intr.fov_deg
+    cut_mm = p.cutting_depth_mm
+
+    @functools.lru_cache(maxsize=4096)
+    def rule_mm(rc_um: int) -> int:
+        ra_mm = max(rc_um / 1000 - cut_mm, 1.0)
+        n1 = curve_points_n1(
+            p.fruit_radius_mm,
+            cut_mm,
+            distance_mm=ra_mm,
+            resolution_wh=intr.resolution_wh,
+            fov_deg=fov,
+            mode=p.cut_mode,
+        )
+        return max(math.ceil(p.incomplete_fraction * n1), 6)
+
+    def rule(rc_m: float) -> int:
+        return rule_mm(round(rc_m * 1e6))
+
+    return rule
+
+
+# =================================================================================================
+# recognise
+# =================================================================================================
+@dataclass(frozen=True, slots=True)
+class AggregateInfo:
+    """Diagnostics of one aggregate: size, kind, closest point and its curves."""
+
+    label: int
+    n_points: int
+    isolated: bool
+    closest_px: tuple[int, int]
+    closest_m: float
+    curves: tuple[CurveDomain, ...]
+    n_fruits: int
+
+
+@dataclass(frozen=True, slots=True)
+class DepthSphereDebug:
+    """``recognise(..., debug=True)``: the detections and every intermediate result."""
+
+    detections: Detections
+    gate: B
+    labels: I32
+    aggregates: tuple[AggregateInfo, ...]
+    params: DepthSphereParams
+
+
+@overload
+def recognise(
+    depth_m: Any,
+    intrinsics: CameraIntrinsics | None,
+    *,
+    params: DepthSphereParams = ...,
+    debug: Literal[False] = ...,
+) -> Detections: ...
+
+
+@overload
+def recognise(
+    depth_m: Any,
+    intrinsics: CameraIntrinsics | None,
+    *,
+    params: DepthSphereParams = ...,
+    debug: Literal[True],
+) -> DepthSphereDebug: ...
+
+
+def recognise(
+    depth_m: Any,
+    intrinsics: CameraIntrinsics | None,
+    *,
+    params: DepthSphereParams = PAPER_PARAMS,
+    debug: bool = False,
+) -> Detections | DepthSphereDebug:
+    """Recognise fruit in a close-shot depth image by depth-sphere cutting (000 §3, Fig. 8).
+
+    Args:
+        depth_m: (H, W) float z-depth in metres, NaN invalid (docs/conventions.md).
+        intrinsics: the depth camera.
+        params: :class:`DepthSphereParams` (default: 000's method, :data:`PAPER_PARAMS`).
+        debug: also return the gate, the aggregates and every curve (:class:`DepthSphereDebug`).
+
+    Returns:
+        :class:`~pomona.core.Detections` of fruit with visible masks and data columns
+        ``center_px`` (N, 2), ``radius_px``, ``center_m`` (N, 3, camera frame), ``radius_mm``
+        (fitted sphere), ``eccentricity`` (of the best curve), ``curve_px`` (A_N summed over the
+        merged curves), ``n_curves``, ``cut_depth_mm`` and ``aggregate``; scores are 1 − E.
+
+    Raises:
+        InputError: no intrinsics, a depth image of the wrong shape or dtype, or no valid pixel.
+    """
+    depth = _check_inputs(depth_m, intrinsics)
+    assert intrinsics is not None
+    p = params
+    h, w = depth.shape
+    gate = range_gate(depth, range_m=p.range_m)
+    if gate.any():
+        sub = depth[::4, ::4][gate[::4, ::4]]
+        z_med = float(np.median(sub if sub.size else depth[gate]))
+        gate = remove_thin_branches(gate, width_px=p.branch_width_mm / 1000 * intrinsics.fx / z_med)
+    labels, stats, keep = _components(
+        depth,
+        gate,
+        fx_px=intrinsics.fx,
+        jump_mm=p.jump_mm,
+        jump_footprints=p.jump_footprints,
+        min_points=p.min_aggregate_px,
+    )
+    n_agg = int(keep.size)
+    dist_img = cut_distance_m(depth, intrinsics, mode=p.cut_mode)
+    nmax_img = neighbour_max_distance(dist_img, labels) if p.curve == "contour" else None
+    a_rule = _pixel_threshold(p, intrinsics)
+    counts = stats[keep, cv2.CC_STAT_AREA]
+    isolated = split_isolated(counts, n0=p.n0_points)
+    fruits: list[_Fruit] = []
+    infos: list[AggregateInfo] = []
+    cut_l = p.cutting_depth_mm / 1000
+    width = p.curve_width_mm / 1000
+    step = p.step_mm / 1000
+    for a in range(n_agg):
+        lab_id = int(keep[a])
+        x0, y0, bw, bh = (int(x) for x in stats[lab_id, :4])
+        crop = labels[y0 : y0 + bh, x0 : x0 + bw]
+        lv, lu = np.nonzero(crop == lab_id)
+        vs = (lv + y0).astype(np.int32)
+        us = (lu + x0).astype(np.int32)
+        idx = vs.astype(np.intp) * w + us
+        dist = dist_img[vs, us]
+        i_a, r_a = closest_point(dist)
+        single = bool(isolated[a]) and not p.all_successive
+        domains = successive_cuts(
+            us,
+            vs,
+            dist,
+            r_a=r_a,
+            first_depth_m=cut_l,
+            step_m=step,
+            width_m=width,
+            max_depth_m=cut_l if single else max(p.max_cut_depth_mm / 1000, cut_l),
+            e0=p.e0,
+            min_px=a_rule,
+            neighbour_max=None if nmax_img is None else nmax_img[vs, us],
+        )
+        n_before = len(fruits)
+        groups = _merge(domains, p.merge_fraction, p.max_circle_rms)
+        if groups:
+            zs = depth[vs, us].astype(np.float64)
+            pts = np.column_stack(
+                [
+                    (us - intrinsics.cx) / intrinsics.fx * zs,
+                    (vs - intrinsics.cy) / intrinsics.fy * zs,
+                    zs,
+                ]
+            )
+            for g in groups:
+                f = _fruit_from_group(g, pts, dist, us, vs, intrinsics, a + 1)
+                if f is None:
+                    continue
+                if p.radius_range_mm is not None and not (
+                    p.radius_range_mm[0] <= f.radius_mm <= p.radius_range_mm[1]
+                ):
+                    continue
+                fruits.append(replace(f, mask_idx=idx[f.mask_idx]))
+        if debug:
+            infos.append(
+                AggregateInfo(
+                    label=a + 1,
+                    n_points=int(counts[a]),
+                    isolated=bool(isolated[a]),
+                    closest_px=(int(us[i_a]), int(vs[i_a])),
+                    closest_m=r_a,
+                    curves=tuple(domains),
+                    n_fruits=len(fruits) - n_before,
+                )
+            )
+    dets = _detections(_dedupe(fruits), (h, w))
+    if debug:
+        remap = np.zeros(stats.shape[0], dtype=np.int32)
+        remap[keep] = np.arange(1, n_agg + 1, dtype=np.int32)
+        return DepthSphereDebug(dets, gate, remap[labels], tuple(infos), p)
+    return dets
+
+
+def _dedupe(fruits: list[_Fruit], overlap: float = 0.5) -> list[_Fruit]:
+    """Merge fruit found twice (curves of one object that were not concentric enough, e.g. two
+    partial arcs): a fruit whose mask overlaps an earlier, stronger one by more than ``overlap`` of
+    the smaller mask is the same object (000 §3.3.3 merging)."""
+    kept: list[_Fruit] = []
+    for f in sorted(fruits, key=lambda f: -f.curve_px):
+        same = False
+        for k in kept:
+            inter = np.intersect1d(f.mask_idx, k.mask_idx, assume_unique=True).size
+            if inter > overlap * min(f.mask_idx.size, k.mask_idx.size):
+                same = True
+                break
+        if not same:
+            kept.append(f)
+    return kept
+
+
+def _detections(fruits: list[_Fruit], shape_hw: tuple[int, int]) -> Detections:
+    h, w = shape_hw
+    if not fruits:
+        det = Detections.empty(mask_shape_hw=shape_hw)
+        data: dict[str, Any] = {
+            "center_px": np.zeros((0, 2)),
+            "radius_px": np.zeros(0),
+            "center_m": np.zeros((0, 3)),
+            "radius_mm": np.zeros(0),
+            "eccentricity": np.zeros(0),
+            "curve_px": np.zeros(0, dtype=np.int64),
+            "n_curves": np.zeros(0, dtype=np.int64),
+            "cut_depth_mm": np.zeros(0),
+            "aggregate": np.zeros(0, dtype=np.int64),
+        }
+        return Detections(det.xyxy_px, masks=det.masks, data=data)
+    masks = np.zeros((len(fruits), h * w), dtype=bool)
+    for i, f in enumerate(fruits):
+        masks[i, f.mask_idx] = True
+    return Detections.from_masks(
+        masks.reshape(len(fruits), h, w),
+        scores=np.array([1.0 - f.eccentricity for f in fruits]),
+        data={
+            "center_px": np.array([f.center_px for f in fruits]),
+            "radius_px": np.array([f.radius_px for f in fruits]),
+            "center_m": np.array([f.center_m for f in fruits]),
+            "radius_mm": np.array([f.radius_mm for f in fruits]),
+            "eccentricity": np.array([f.eccentricity for f in fruits]),
+            "curve_px": np.array([f.curve_px for f in fruits], dtype=np.int64),
+            "n_curves": np.array([f.n_curves for f in fruits], dtype=np.int64),
+            "cut_depth_mm": np.array([f.cut_depth_mm for f in fruits]),
+            "aggregate": np.array([f.aggregate for f in fruits], dtype=np.int64),
+        },
+    )
+
+
+def recognise_frame(frame: RGBDFrame, *, params: DepthSphereParams = PAPER_PARAMS) -> Detections:
+    """:func:`recognise` on a frame's depth (colour and IR are not used); errors name the frame."""
+    depth = frame.require_depth()
+    intr = frame.require_intrinsics()
+    return recognise(depth, intr, params=params)

@@ -1,0 +1,38 @@
+"""Pipeline stage of the depth-sphere recognition (registered on import by :mod:`pomona.pipeline`).
+
+``depthsphere`` finds fruit in a depth-only close shot (000 §3) and puts them into
+``state.detections``; a following ``measure`` stage sizes them. Params: ``variant`` (``"paper"``:
+000's defaults, ``"improved"``: :func:`~pomona.depthsphere.improved_params`) and any
+:class:`~pomona.depthsphere.DepthSphereParams` field, e.g. ``cut_mode: sphere``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Literal
+
+from pomona.depthsphere.recognise import PAPER_PARAMS, improved_params, recognise_frame
+from pomona.errors import InputError
+from pomona.pipeline import FrameState, register_stage
+
+
+@register_stage(
+    "depthsphere",
+    kind="detect",
+    description="000 depth-sphere cutting: fruit from a close-shot depth image alone",
+)
+def _depthsphere(
+    state: FrameState, *, variant: Literal["paper", "improved"] = "paper", **overrides: Any
+) -> FrameState:
+    if variant not in ("paper", "improved"):
+        raise InputError("depthsphere variant", "'paper' or 'improved'", repr(variant))
+    params = PAPER_PARAMS if variant == "paper" else improved_params()
+    fields = {f.name for f in dataclasses.fields(params)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise InputError(
+            "depthsphere params", f"fields of DepthSphereParams {sorted(fields)}", str(unknown)
+        )
+    if overrides:
+        params = dataclasses.replace(params, **overrides)
+    return state.replace(detections=recognise_frame(state.frame, params=params))

@@ -1,0 +1,70 @@
+"""recognise on rendered synthetic close shots (000 §4.2.1) and the eval / bench commands."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pomona.depthsphere import recognise
+from pomona.depthsphere.experiments import score_detections
+from pomona.synth import generate_scene, render_rgbd
+
+TANGERINE = "jiangxinzhou-tangerine"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_isolated_fruit_is_recognised(seed: int) -> None:
+    lf = render_rgbd(generate_scene("isolated-fruit", seed=seed, variety=TANGERINE))
+    dets = recognise(lf.frame.require_depth(), lf.frame.require_intrinsics())
+    assert lf.truth.masks is not None
+    rec, n_false, _ = score_detections(dets, lf.truth.masks)
+    assert rec == [True]
+    assert n_false == 0
+    true_r = lf.truth.data["diameter_equatorial_mm"][0] / 2
+    assert dets.data["radius_mm"][0] == pytest.approx(true_r, rel=0.3)
+    assert dets.masks is not None
+    assert dets.masks.shape == (1, 480, 640)
+
+
+def test_isolated_leaves_are_not_fruit() -> None:
+    false = 0
+    for seed in range(4):
+        lf = render_rgbd(generate_scene("isolated-leaf", seed=seed, variety=TANGERINE))
+        dets = recognise(lf.frame.require_depth(), lf.frame.require_intrinsics())
+        false += len(dets)
+    assert false <= 1
+
+
+def test_dark_depth_is_identical() -> None:
+    a = render_rgbd(generate_scene("occlusion-little", seed=3, lighting="lamp"))
+    b = render_rgbd(generate_scene("occlusion-little", seed=3, lighting="dark"))
+    da, db = a.frame.require_depth(), b.frame.require_depth()
+    assert np.array_equal(da, db, equal_nan=True)
+
+
+def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    import pomona.cli.depthsphere  # noqa: F401  (registers the commands)
+    from pomona.cli import main
+
+    assert main(args) == 0
+    return capsys.readouterr().out
+
+
+def test_eval_table2_json(capsys: pytest.CaptureFixture[str]) -> None:
+    rep = json.loads(_cli(["eval", "depthsphere", "--table2", "--json"], capsys))
+    rows = rep["table2"]["rows"]
+    assert [r["paper_cutting_depth_mm"] for r in rows] == [5, 6, 4, 4, 4, 3]
+    assert all(abs(r["cutting_depth_mm"] - r["paper_cutting_depth_mm"]) <= 1 for r in rows)
+
+
+def test_eval_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    rep = json.loads(_cli(["eval", "depthsphere", "--quick", "--json"], capsys))
+    assert set(rep["methods"]) == {"paper", "paper-sphere", "improved"}
+    t4 = rep["methods"]["paper"]["table4"]
+    assert t4["fruit"]["n"] >= 1
+    assert t4["leaf"]["n"] >= 1
+    assert rep["dark_equals_light"] is True
+    assert len(rep["methods"]["paper"]["table5"]) == 6
+    assert len(rep["methods"]["paper"]["fig19"]) == 6
