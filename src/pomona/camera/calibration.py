@@ -271,7 +271,12 @@ def render_checkerboard(
     )
     r = np.asarray(camera_from_board.rotation)
     h = intrinsics.K @ np.column_stack([r[:, 0], r[:, 1], camera_from_board.translation_m]) @ t_tex
-    out = cv2.warpPerspective(
-        tex, h, intrinsics.resolution_wh, flags=cv2.INTER_AREA, borderValue=(128,)
+    # render 4× supersampled (pixel centres: u4 = 4·u + 1.5), then average 4×4 blocks: edges get
+    # the partial-coverage grey levels a real sensor records, which sub-pixel corners rely on
+    up = np.array([[4.0, 0.0, 1.5], [0.0, 4.0, 1.5], [0.0, 0.0, 1.0]])
+    w, hgt = intrinsics.resolution_wh
+    big = cv2.warpPerspective(
+        tex, up @ h, (4 * w, 4 * hgt), flags=cv2.INTER_LINEAR, borderValue=(128,)
     )
+    out = cv2.resize(big, (w, hgt), interpolation=cv2.INTER_AREA)
     return np.asarray(out, dtype=np.uint8)

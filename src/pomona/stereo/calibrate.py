@@ -17,11 +17,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from pomona.camera.calibration import board_points_m, detect_board, render_checkerboard
 from pomona.core.camera import CameraIntrinsics, StereoRig
 from pomona.core.transform import Transform
 from pomona.errors import InputError
 
-__all__ = ["StereoCalibration", "board_points", "calibrate_stereo", "render_checkerboard_pair"]
+__all__ = ["StereoCalibration", "calibrate_stereo", "render_checkerboard_pair"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,26 +34,6 @@ class StereoCalibration:
     rms_px: float
     n_used: int
     n_given: int
-
-
-def board_points(board: tuple[int, int], square_m: float) -> NDArray[np.float32]:
-    """(cols·rows, 3) inner-corner coordinates of a board in its plane (z = 0), metres."""
-    cols, rows = board
-    grid = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2).astype(np.float32)
-    pts = np.zeros((cols * rows, 3), np.float32)
-    pts[:, :2] = grid * float(square_m)
-    return pts
-
-
-def _corners(grey: Any, board: tuple[int, int]) -> NDArray[np.float32] | None:
-    found, corners = cv2.findChessboardCorners(
-        grey, board, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-    )
-    if not found:
-        return None
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
-    refined = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1), crit)
-    return np.asarray(refined, dtype=np.float32)
 
 
 def calibrate_stereo(
@@ -79,7 +60,7 @@ def calibrate_stereo(
         raise InputError(
             "right_images", f"{len(left_images)} images like left_images", str(len(right_images))
         )
-    obj = board_points(board, square_m)
+    obj = board_points_m(board, square_m).astype(np.float32)
     objs, lpts, rpts = [], [], []
     size: tuple[int, int] | None = None
     for k, (li, ri) in enumerate(zip(left_images, right_images, strict=True)):
@@ -88,11 +69,11 @@ def calibrate_stereo(
         if gl.shape != gr.shape or (size is not None and (gl.shape[1], gl.shape[0]) != size):
             raise InputError(f"pair {k}", "images of one size", f"{gl.shape} and {gr.shape}")
         size = (int(gl.shape[1]), int(gl.shape[0]))
-        cl, cr = _corners(gl, board), _corners(gr, board)
+        cl, cr = detect_board(gl, board), detect_board(gr, board)
         if cl is not None and cr is not None:
             objs.append(obj)
-            lpts.append(cl)
-            rpts.append(cr)
+            lpts.append(cl.astype(np.float32).reshape(-1, 1, 2))
+            rpts.append(cr.astype(np.float32).reshape(-1, 1, 2))
     if len(objs) < 3 or size is None:
         raise InputError(
             "checkerboard pairs",
@@ -138,35 +119,9 @@ def render_checkerboard_pair(
     board: tuple[int, int],
     square_m: float,
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    """Grey images of a checkerboard (``board`` inner corners, white margin of one square) seen
-    by both (distortion-free) cameras of ``rig``: a homography warp of a board image."""
-    cols, rows = board
-    ppm = 40  # board image pixels per square
-    nx, ny = cols + 3, rows + 3  # squares incl. a one-square white margin all round
-    tex = np.full((ny * ppm, nx * ppm), 255, np.uint8)
-    for j in range(rows + 1):
-        for i in range(cols + 1):
-            if (i + j) % 2 == 0:
-                y0, x0 = (j + 1) * ppm, (i + 1) * ppm
-                tex[y0 : y0 + ppm, x0 : x0 + ppm] = 0
-    # board-plane metres of texture pixel centre (px, py): inner corner (0, 0) lies between
-    # texture pixels 2·ppm − 1 and 2·ppm, at 2·ppm − 0.5
-    o = (2 * ppm - 0.5) * square_m / ppm
-    to_m = np.array([[square_m / ppm, 0, -o], [0, square_m / ppm, -o], [0, 0, 1]])
-    out = []
-    for cam, pose in (
-        (rig.left, left_from_board),
-        (rig.right, rig.right_from_left @ left_from_board),
-    ):
-        r = np.asarray(pose.rotation)
-        t = np.asarray(pose.translation_m)
-        h_plane = cam.K @ np.column_stack([r[:, 0], r[:, 1], t])  # board (x, y, 1) → image
-        # render 4× supersampled (pixel centres: u4 = 4·u + 1.5), then average 4×4 blocks
-        up = np.array([[4.0, 0, 1.5], [0, 4.0, 1.5], [0, 0, 1]])
-        hom = up @ h_plane @ to_m
-        big = cv2.warpPerspective(
-            tex, hom, (4 * cam.width, 4 * cam.height), flags=cv2.INTER_LINEAR, borderValue=(128,)
-        )
-        img = cv2.resize(big, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
-        out.append(np.asarray(img, dtype=np.uint8))
-    return out[0], out[1]
+    """Grey images of a checkerboard seen by both (distortion-free) cameras of ``rig``
+    (:func:`pomona.camera.calibration.render_checkerboard` for each camera)."""
+    left = render_checkerboard(rig.left, left_from_board, board=board, square_m=square_m)
+    right_from_board = rig.right_from_left @ left_from_board
+    right = render_checkerboard(rig.right, right_from_board, board=board, square_m=square_m)
+    return left, right
