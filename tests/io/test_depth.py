@@ -23,15 +23,6 @@ from pomona.io.depth import (
     write_ir,
 )
 
-SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-AK_APPLE = SHARED_DATA / "ak-apple-rgbd"
-
-
-def _ak_apple() -> Path:
-    if not AK_APPLE.is_dir():
-        pytest.skip(f"real-data test: {AK_APPLE} (../shared/data/ak-apple-rgbd) is absent")
-    return AK_APPLE
-
 
 def _depth_m(seed: int = 0, shape: tuple[int, int] = (24, 32)) -> np.ndarray:
     rng = np.random.default_rng(seed)
@@ -356,8 +347,8 @@ def test_write_ir_round_trip_keeps_dtype(tmp_path: Path) -> None:
 
 # -- real data ------------------------------------------------------------------------------------
 @pytest.mark.shared_data
-def test_ak_apple_depth() -> None:
-    files = sorted((_ak_apple() / "images").glob("*_D.mat"))
+def test_ak_apple_depth(ak_apple: Path) -> None:
+    files = sorted((ak_apple / "images").glob("*_D.mat"))
     assert len(files) == 4
     for path in files:
         depth = read_depth(path)
@@ -372,8 +363,8 @@ def test_ak_apple_depth() -> None:
 
 
 @pytest.mark.shared_data
-def test_ak_apple_ir() -> None:
-    files = sorted((_ak_apple() / "images").glob("*_I.mat"))
+def test_ak_apple_ir(ak_apple: Path) -> None:
+    files = sorted((ak_apple / "images").glob("*_I.mat"))
     assert len(files) == 4
     for path in files:
         ir = read_ir(path)

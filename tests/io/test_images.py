@@ -22,15 +22,6 @@ from pomona.io.images import (
     write_mask,
 )
 
-SHARED_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-AK_APPLE = SHARED_DATA / "ak-apple-rgbd"
-
-
-def _ak_apple() -> Path:
-    if not AK_APPLE.is_dir():
-        pytest.skip(f"real-data test: {AK_APPLE} (../shared/data/ak-apple-rgbd) is absent")
-    return AK_APPLE
-
 
 def _rng_image(shape: tuple[int, ...], seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, 256, size=shape, dtype=np.uint8)
@@ -265,8 +256,8 @@ def test_truncated_png(tmp_path: Path) -> None:
 
 # -- real data ------------------------------------------------------------------------------------
 @pytest.mark.shared_data
-def test_ak_apple_colour_images() -> None:
-    files = sorted((_ak_apple() / "images").glob("*_C.png"))
+def test_ak_apple_colour_images(ak_apple: Path) -> None:
+    files = sorted((ak_apple / "images").glob("*_C.png"))
     assert len(files) >= 1
     for path in files:
         rgb = read_color(path)
@@ -278,8 +269,8 @@ def test_ak_apple_colour_images() -> None:
 
 
 @pytest.mark.shared_data
-def test_ak_apple_one_bit_masks() -> None:
-    files = sorted((_ak_apple() / "masks").glob("*_C.png"))
+def test_ak_apple_one_bit_masks(ak_apple: Path) -> None:
+    files = sorted((ak_apple / "masks").glob("*_C.png"))
     assert len(files) == 4
     for path in files:
         mask = read_mask(path)

@@ -12,23 +12,16 @@ import pytest
 from pomona.measure import METHODS, measure_fruits
 from pomona.measure.evaluate import collect_samples, evaluate_sizing, synthetic_study, table1
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
-AK = DATA / "ak-apple-rgbd"
 REFS = {"BALL_060": 60.0, "BALL_120": 120.0}
-
-needs_data = pytest.mark.skipif(
-    not AK.is_dir(), reason=f"ak-apple-rgbd not found at {AK} (../shared/data is absent)"
-)
 
 
 @pytest.fixture(scope="module")
-def ak_frames() -> list:  # type: ignore[type-arg]
+def ak_frames(ak_apple: Path) -> list:  # type: ignore[type-arg]
     from pomona.io import open_dataset
 
-    return list(open_dataset(AK))
+    return list(open_dataset(ak_apple))
 
 
-@needs_data
 @pytest.mark.shared_data
 def test_table1_on_ak_apple_with_dataset_masks(ak_frames: list) -> None:  # type: ignore[type-arg]
     res = evaluate_sizing(ak_frames, methods=["ellipse-poles", "silhouette-sphere"])
@@ -47,7 +40,6 @@ def test_table1_on_ak_apple_with_dataset_masks(ak_frames: list) -> None:  # type
     assert non_occ["mae_mm"] < 3.0
 
 
-@needs_data
 @pytest.mark.shared_data
 def test_reference_calibration_on_ak_apple(ak_frames: list) -> None:  # type: ignore[type-arg]
     res = evaluate_sizing(ak_frames, methods=["pinhole"], references=REFS)
@@ -78,13 +70,11 @@ def test_rendered_fruit_all_methods() -> None:
     assert study["pinhole"]["all"]["n"] == 1
 
 
-@needs_data
 @pytest.mark.shared_data
-def test_cli_eval_sizing_json(capsys: pytest.CaptureFixture[str]) -> None:
-    import pomona.cli.sizing  # noqa: F401  (registers the commands until app.py imports it)
+def test_cli_eval_sizing_json(capsys: pytest.CaptureFixture[str], ak_apple: Path) -> None:
     from pomona.cli import main
 
-    rc = main(["eval", "sizing", str(AK), "--method", "pinhole", "--json",
+    rc = main(["eval", "sizing", str(ak_apple), "--method", "pinhole", "--json",
                "--reference", "BALL_060=60", "--reference", "BALL_120=120"])  # fmt: skip
     assert rc == 0
     data = json.loads(capsys.readouterr().out)

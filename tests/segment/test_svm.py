@@ -21,7 +21,6 @@ from pomona.segment.training import (
     train_from_regions,
 )
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 REGIONS = Path(svm.__file__).resolve().parents[1] / "data" / "svm_regions.json"
 
 CENTRES = np.array([[150, 190, 230], [200, 40, 50], [60, 110, 40], [110, 80, 55]])
@@ -151,30 +150,31 @@ def test_shipped_model_loads_and_is_small() -> None:
     assert len(load_regions(REGIONS)) >= 12
 
 
-def _need_shared() -> None:
-    if not (SHARED / "fuji-sfm").is_dir() or not (SHARED / "ak-apple-rgbd").is_dir():
-        pytest.skip(f"real-data test: {SHARED} (../shared/data) is absent")
+@pytest.fixture
+def regions_root(shared_data: Path, fuji_sfm: Path, ak_apple: Path) -> Path:
+    """``../shared/data`` with both datasets the region file points into (or a skip)."""
+    return shared_data
 
 
 @pytest.mark.shared_data
-def test_shipped_model_parameters_reproduce_from_regions() -> None:
-    _need_shared()
-    model = train_from_regions(REGIONS, SHARED, lut_bits=None)
+def test_shipped_model_parameters_reproduce_from_regions(regions_root: Path) -> None:
+    model = train_from_regions(REGIONS, regions_root, lut_bits=None)
     shipped = svm.default_model()
     for attr in ("support_vectors", "n_support", "dual_coef", "intercept"):
         assert np.array_equal(getattr(model, attr), getattr(shipped, attr)), attr
-    _, y = region_pixels(load_regions(REGIONS), SHARED)
+    _, y = region_pixels(load_regions(REGIONS), regions_root)
     counts = shipped.meta["pixels_per_class"]
     assert np.bincount(y).tolist() == [counts[c] for c in svm.SVM_CLASSES]
 
 
 @pytest.mark.shared_data
-def test_shipped_table_matches_exact_prediction_and_file_bytes(tmp_path: Path) -> None:
+def test_shipped_table_matches_exact_prediction_and_file_bytes(
+    tmp_path: Path, regions_root: Path
+) -> None:
     """The shipped file = the retrained parameters + their table: spot-check the table against
     exact prediction and rebuild the file's bytes (the full rebuild, ~1 min, is the next test)."""
-    _need_shared()
     shipped = svm.default_model()
-    model = train_from_regions(REGIONS, SHARED, lut_bits=None)
+    model = train_from_regions(REGIONS, regions_root, lut_bits=None)
     assert shipped.lut is not None
     rng = np.random.default_rng(0)
     colours = rng.integers(0, 256, (20000, 3), dtype=np.uint8)
@@ -191,8 +191,7 @@ def test_shipped_table_matches_exact_prediction_and_file_bytes(tmp_path: Path) -
     os.environ.get("POMONA_FULL_REPRO") != "1",
     reason="full rebuild of the shipped model (~1 min): set POMONA_FULL_REPRO=1",
 )
-def test_shipped_model_file_reproduces_bit_for_bit(tmp_path: Path) -> None:
-    _need_shared()
-    model = train_from_regions(REGIONS, SHARED)
+def test_shipped_model_file_reproduces_bit_for_bit(tmp_path: Path, regions_root: Path) -> None:
+    model = train_from_regions(REGIONS, regions_root)
     path = svm.save_model(model, tmp_path / "svm_default.npz")
     assert path.read_bytes() == svm.default_model_path().read_bytes()

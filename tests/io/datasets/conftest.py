@@ -1,16 +1,14 @@
-"""Synthetic labelled frames drawn with numpy, and the location of the shared real datasets."""
+"""Synthetic labelled frames drawn with numpy (the shared real datasets: tests/conftest.py)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pomona.core import CameraIntrinsics, Detections, Fruit, LabeledFrame, RGBDFrame, Transform
 
-SHARED_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data"
 CLASSES = ("apple", "pear")
 
 
@@ -122,10 +120,3 @@ def frames() -> list[LabeledFrame]:
 @pytest.fixture
 def frame_factory() -> Callable[..., LabeledFrame]:
     return make_frame
-
-
-@pytest.fixture
-def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"shared datasets not found at {SHARED_DATA} (real-data tests skipped)")
-    return SHARED_DATA
