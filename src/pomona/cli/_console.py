@@ -10,15 +10,10 @@ from typing import Any, TypeVar
 
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
+from rich.progress import Progress
 from rich.table import Table
+
+from pomona._progress import progress_bar as _progress_bar
 
 T = TypeVar("T")
 
@@ -85,19 +80,10 @@ def _fmt(value: Any) -> str:
 
 def progress_bar() -> Progress:
     """A progress bar on stderr (hidden when stderr is not a terminal)."""
-    return Progress(*_COLUMNS, console=err, transient=False, disable=not err.is_terminal)
+    return _progress_bar(err)
 
 
 def track(items: Iterable[T], *, description: str, total: int | None = None) -> Iterator[T]:
     """Iterate with a progress bar on stderr (hidden when stderr is not a terminal)."""
     with progress_bar() as progress:
         yield from progress.track(items, total=total, description=description)
-
-
-_COLUMNS = (
-    TextColumn("[progress.description]{task.description}"),
-    BarColumn(),
-    MofNCompleteColumn(),
-    TimeElapsedColumn(),
-    TimeRemainingColumn(),
-)

@@ -130,26 +130,9 @@ def render_dataset(
 
     root.mkdir(parents=True, exist_ok=True)
     if progress:
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
+        from pomona._progress import progress_bar
 
-        console = Console(stderr=True)
-        with Progress(
-            TextColumn("[progress.description]{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=console,
-            disable=not console.is_terminal,
-        ) as bar:
+        with progress_bar() as bar:
             task = bar.add_task(f"synth {preset}", total=n)
 
             def ticking() -> Iterator[LabeledFrame]:
