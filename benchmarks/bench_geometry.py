@@ -11,21 +11,15 @@ measuring code (:func:`pomona.camera.bench.bench_geometry`, also ``pomona bench 
 
 from __future__ import annotations
 
-import os
+# isort: off
+import _one_thread  # noqa: F401  (first, before NumPy: one BLAS/OpenMP thread)
 
-for _var in (
-    "OMP_NUM_THREADS",
-    "OPENBLAS_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "NUMEXPR_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-):
-    os.environ[_var] = "1"
+# isort: on
 
-import argparse  # noqa: E402
-import json  # noqa: E402
+import argparse
+import json
 
-from pomona.camera.bench import bench_geometry, format_report  # noqa: E402
+from pomona.camera.bench import bench_geometry, format_report
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,21 +13,15 @@ image when ``../shared/data`` is present, else a synthetic scene. Same figures a
 
 from __future__ import annotations
 
-import os
+# isort: off
+import _one_thread  # noqa: F401  (first, before NumPy: one BLAS/OpenMP thread)
 
-for _var in (
-    "OMP_NUM_THREADS",
-    "OPENBLAS_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "NUMEXPR_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-):
-    os.environ[_var] = "1"
+# isort: on
 
-import argparse  # noqa: E402
-import json  # noqa: E402
+import argparse
+import json
 
-from pomona.segment.eval import run_svm_benchmark  # noqa: E402
+from pomona.segment.eval import run_svm_benchmark
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -10,18 +10,18 @@ Prints one row per preset: image size, number of primitives, scene generation an
 
 from __future__ import annotations
 
-import os
+# isort: off
+import _one_thread  # noqa: F401  (first, before NumPy: one BLAS/OpenMP thread)
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+# isort: on
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
+import argparse
+import json
+import sys
 
-import cv2  # noqa: E402
+import cv2
 
-from pomona.synth.bench import bench_synth  # noqa: E402
+from pomona.synth.bench import bench_synth
 
 
 def main(argv: list[str] | None = None) -> int:
