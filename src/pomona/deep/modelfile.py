@@ -1,0 +1,156 @@
+"""pomona model files and the two model interfaces every back-end implements.
+
+A **checkpoint** (``.pt``) is a ``torch.save`` dict::
+
+    {"format": "pomona.model", "schema_version": 1, "task": "detect" | "segment",
+     "arch": "fasterrcnn-mobilenet", "class_names": [...], "input_size": 640,
+     "state_dict": {...}, "optimizer": {...} | None, "epoch": 12, "meta": {...}}
+
+An **exported model** (``.onnx``) carries the same header (everything but the weights and the
+optimizer) as JSON in its ``metadata_props`` under the key ``pomona``, so the onnxruntime back-end
+needs neither torch nor a side file.
+
+Back-ends return objects that satisfy :class:`DetectorModel` or :class:`SegmenterModel`; the
+pipeline stages and ``pomona eval``/``bench`` only use these two interfaces.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.core import Detections
+from pomona.deep._runtime import require_torch
+from pomona.errors import DataFileError
+
+FORMAT = "pomona.model"
+SCHEMA_VERSION = 1
+ONNX_METADATA_KEY = "pomona"
+Task = Literal["detect", "segment"]
+
+
+@runtime_checkable
+class DetectorModel(Protocol):
+    """Finds fruit in one colour image."""
+
+    class_names: tuple[str, ...]
+
+    def detect(
+        self, rgb: NDArray[np.uint8], *, score_threshold: float = 0.25
+    ) -> Detections:  # pragma: no cover - protocol
+        """(H, W, 3) uint8 RGB → detections in the image's pixel frame (boxes; masks when the
+        model predicts them), scores in [0, 1]."""
+        ...
+
+
+@runtime_checkable
+class SegmenterModel(Protocol):
+    """Labels every pixel of one colour image."""
+
+    label_names: tuple[str, ...]
+
+    def segment(self, rgb: NDArray[np.uint8]) -> NDArray[np.int32]:  # pragma: no cover
+        """(H, W, 3) uint8 RGB → (H, W) int32 label map (ids into ``label_names``)."""
+        ...
+
+
+def header(
+    *,
+    task: Task,
+    arch: str,
+    class_names: tuple[str, ...] | list[str],
+    input_size: int,
+    meta: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The header shared by checkpoints and exported models."""
+    return {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "task": task,
+        "arch": arch,
+        "class_names": list(class_names),
+        "input_size": int(input_size),
+        "meta": dict(meta or {}),
+    }
+
+
+def _check_header(data: Any, path: Path) -> dict[str, Any]:
+    if not isinstance(data, Mapping) or data.get("format") != FORMAT:
+        raise DataFileError(path, f"not a pomona model file (no format '{FORMAT}')")
+    version = data.get("schema_version")
+    if not isinstance(version, int) or version > SCHEMA_VERSION:
+        raise DataFileError(
+            path, f"model schema_version {version!r}; this pomona reads up to {SCHEMA_VERSION}"
+        )
+    for key in ("task", "arch", "class_names", "input_size"):
+        if key not in data:
+            raise DataFileError(path, f"model header has no '{key}'")
+    return dict(data)
+
+
+def save_checkpoint(
+    path: str | os.PathLike[str],
+    head: Mapping[str, Any],
+    state_dict: Mapping[str, Any],
+    *,
+    optimizer: Mapping[str, Any] | None = None,
+    epoch: int | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint atomically (to ``path.tmp``, then renamed)."""
+    torch = require_torch()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    data = dict(head)
+    data.update(state_dict=dict(state_dict), optimizer=optimizer, epoch=epoch)
+    data.update(dict(extra or {}))
+    tmp = out.with_name(out.name + ".tmp")
+    torch.save(data, tmp)
+    os.replace(tmp, out)
+    return out
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a checkpoint on the CPU (``weights_only``: no code runs from the file)."""
+    torch = require_torch()
+    p = Path(path)
+    if not p.is_file():
+        raise DataFileError(p, "model file not found")
+    try:
+        data = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a truncated or foreign file
+        raise DataFileError(p, f"cannot read as a torch checkpoint: {exc}") from None
+    return _check_header(data, p)
+
+
+def write_onnx_metadata(path: str | os.PathLike[str], head: Mapping[str, Any]) -> None:
+    """Store ``head`` (JSON) in the ONNX file's ``metadata_props``."""
+    import onnx  # part of the deep extra, needed only to export
+
+    p = os.fspath(path)
+    model = onnx.load(p)
+    del model.metadata_props[:]
+    entry = model.metadata_props.add()
+    entry.key = ONNX_METADATA_KEY
+    entry.value = json.dumps(dict(head))
+    onnx.save(model, p)
+
+
+def read_onnx_metadata(session: Any, path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The pomona header of an onnxruntime session opened on ``path``."""
+    p = Path(path)
+    props = session.get_modelmeta().custom_metadata_map
+    if ONNX_METADATA_KEY not in props:
+        raise DataFileError(p, "ONNX file has no pomona metadata (export it with pomona export)")
+    return _check_header(json.loads(props[ONNX_METADATA_KEY]), p)
+
+
+def model_kind(path: str | os.PathLike[str]) -> Literal["onnx", "torch"]:
+    """``"onnx"`` for ``.onnx`` files, else ``"torch"`` (a pomona checkpoint)."""
+    return "onnx" if Path(path).suffix.lower() == ".onnx" else "torch"
