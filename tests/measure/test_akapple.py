@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pomona.measure import METHODS, measure_fruits
+from pomona.measure import DEFAULT_METHOD, METHODS, PRIOR_METHODS, measure_fruits
 from pomona.measure.evaluate import collect_samples, evaluate_sizing, synthetic_study, table1
 
 REFS = {"BALL_060": 60.0, "BALL_120": 120.0}
@@ -24,20 +24,41 @@ def ak_frames(ak_apple: Path) -> list:  # type: ignore[type-arg]
 
 @pytest.mark.shared_data
 def test_table1_on_ak_apple_with_dataset_masks(ak_frames: list) -> None:  # type: ignore[type-arg]
-    res = evaluate_sizing(ak_frames, methods=["ellipse-poles", "silhouette-sphere"])
+    res = evaluate_sizing(ak_frames, methods=["ellipse-poles", "silhouette-sphere", DEFAULT_METHOD])
     poles = res["ellipse-poles"]["nominal"]["all"]
-    best = res["silhouette-sphere"]["nominal"]["all"]
+    sphere = res["silhouette-sphere"]["nominal"]["all"]
+    best = res[DEFAULT_METHOD]["nominal"]["all"]
     # 26 apples × 4 frames; the two spheres are never counted
     assert poles["equatorial"]["n"] == best["polar"]["n"] == 104
-    # measured (nominal intrinsics): 003's method 10.6 / 13.1 mm (003 reports ~11 / ~10.5 mm),
-    # silhouette-sphere 5.02 / 5.74 mm
-    assert 8.0 < poles["equatorial"]["mae_mm"] < 13.0
-    assert best["equatorial"]["mae_mm"] < 5.3
-    assert best["polar"]["mae_mm"] < 6.0
-    assert best["equatorial"]["mae_mm"] < poles["equatorial"]["mae_mm"] - 4.0
-    non_occ = res["silhouette-sphere"]["nominal"]["non_occluded"]["equatorial"]
-    assert non_occ["n"] == 36
-    assert non_occ["mae_mm"] < 3.0
+    # measured (nominal intrinsics, depth registered): 003's method 8.2 / 13.2 mm (003 reports
+    # ~11 / ~10.5 mm), silhouette-sphere 4.99 / 5.24 mm, silhouette-prior (shape prior
+    # leave-one-apple-out) 4.99 / 4.01 mm
+    assert 7.0 < poles["equatorial"]["mae_mm"] < 13.0
+    assert best["equatorial"]["mae_mm"] < 5.1
+    assert best["polar"]["mae_mm"] < 4.3
+    assert best["polar"]["mae_mm"] < sphere["polar"]["mae_mm"] - 1.0
+    assert best["equatorial"]["mae_mm"] < poles["equatorial"]["mae_mm"] - 3.0
+    non_occ = res[DEFAULT_METHOD]["nominal"]["non_occluded"]
+    assert non_occ["equatorial"]["n"] == 36
+    assert non_occ["equatorial"]["mae_mm"] < 3.0
+    assert non_occ["polar"]["mae_mm"] < 2.6  # measured 2.14
+
+
+@pytest.mark.shared_data
+def test_depth_registration_on_ak_apple(ak_frames: list) -> None:  # type: ignore[type-arg]
+    from pomona.measure.register import estimate_depth_shift
+
+    # the same offset is found in every frame, from its masks and depth alone
+    shifts = [
+        estimate_depth_shift(lf.frame.depth_m, lf.truth.masks, lf.frame.intrinsics)
+        for lf in ak_frames
+    ]
+    assert all(5 <= dv <= 6 and 2 <= du <= 3 for dv, du in shifts), shifts  # measured (5-6, 2-3)
+    res = evaluate_sizing(ak_frames, methods=[DEFAULT_METHOD], register_depth=False)
+    raw = res[DEFAULT_METHOD]["nominal"]["all"]
+    # measured 5.01 / 4.24 mm without the registration (4.99 / 4.01 with it, the default)
+    assert raw["equatorial"]["mae_mm"] < 5.3
+    assert raw["polar"]["mae_mm"] < 4.6
 
 
 @pytest.mark.shared_data
@@ -56,8 +77,10 @@ def test_rendered_fruit_all_methods() -> None:
 
     lf = render_rgbd(generate_scene("isolated-fruit", seed=0))
     truth = lf.truth.data["diameter_equatorial_mm"][0]
+    ratio = float(lf.truth.data["diameter_polar_mm"][0] / truth)
     for method in METHODS:
-        (f,) = measure_fruits(lf.frame, lf.truth, method=method)
+        kw = {"shape_ratio_prior": (min(ratio, 1.0), 0.01)} if method in PRIOR_METHODS else {}
+        (f,) = measure_fruits(lf.frame, lf.truth, method=method, **kw)
         assert f.diameter_equatorial_mm is not None
         # measured: ellipse-poles −8.6 mm, the others within 1.2 mm (on a 53 mm fruit at 0.26 m)
         bound = 10.0 if method == "ellipse-poles" else 2.0

@@ -12,6 +12,7 @@ from pomona.core import CameraIntrinsics
 from pomona.measure import (
     DEFAULT_METHOD,
     METHODS,
+    PRIOR_METHODS,
     calibrate_focal_scale,
     measure_fruits,
 )
@@ -25,10 +26,20 @@ RADIUS = 0.04
 # noise off, ellipse-poles −10.5 mm (003's σ filter with N = 1 drops the deep rim pixels, so the
 # poles snap inwards, onto the fruit's face) and ≤ 0.7 mm for the others; 3 mm depth noise,
 # ellipse-poles −9.2, sphere/spheroid fits ≤ 1.6, pinhole 0.1, silhouette fits ≤ 0.9 mm.
+# The shape-prior methods get a sphere's prior (ratio 1) here: ≤ 1.0 mm clean, ≤ 1.2 mm noisy.
 BOUND_CLEAN = {"ellipse-poles": 11.5, "pinhole": 0.5, "sphere-fit": 0.5, "spheroid-fit": 0.5,
-               "silhouette-sphere": 1.0, "silhouette-spheroid": 1.0}  # fmt: skip
+               "silhouette-sphere": 1.0, "silhouette-spheroid": 1.0, "silhouette-prior": 1.0,
+               "silhouette-oblate": 1.5}  # fmt: skip
 BOUND_NOISY = {"ellipse-poles": 10.5, "pinhole": 0.5, "sphere-fit": 2.5, "spheroid-fit": 2.5,
-               "silhouette-sphere": 1.2, "silhouette-spheroid": 1.2}  # fmt: skip
+               "silhouette-sphere": 1.2, "silhouette-spheroid": 1.2, "silhouette-prior": 1.2,
+               "silhouette-oblate": 2.0}  # fmt: skip
+SPHERE_PRIOR = {"shape_ratio_prior": (1.0, 0.001)}
+
+
+def _opts(method: str) -> dict[str, Any]:
+    return SPHERE_PRIOR if method in PRIOR_METHODS else {}
+
+
 # centre error bounds (mm), measured: ellipse-poles 6.2 / 8.7, others ≤ 0.9
 BOUND_CENTER = {"ellipse-poles": 10.0}
 
@@ -36,7 +47,7 @@ BOUND_CENTER = {"ellipse-poles": 10.0}
 @pytest.mark.parametrize("method", list(METHODS))
 def test_methods_on_a_clean_sphere(method: str, spheres: Any) -> None:
     frame, dets = spheres([CENTER], [RADIUS])
-    (f,) = measure_fruits(frame, dets, method=method)
+    (f,) = measure_fruits(frame, dets, method=method, **_opts(method))
     assert f.method == method
     assert f.quality.ok, f.quality
     for d in (f.diameter_equatorial_mm, f.diameter_polar_mm):
@@ -58,7 +69,7 @@ def _check_center(center: Any, method: str) -> None:
 @pytest.mark.parametrize("method", list(METHODS))
 def test_methods_on_a_noisy_sphere(method: str, spheres: Any) -> None:
     frame, dets = spheres([CENTER], [RADIUS], noise_m=0.003, seed=1)
-    (f,) = measure_fruits(frame, dets, method=method)
+    (f,) = measure_fruits(frame, dets, method=method, **_opts(method))
     for d in (f.diameter_equatorial_mm, f.diameter_polar_mm):
         assert d is not None
         assert abs(d - 80.0) < BOUND_NOISY[method], (method, d)

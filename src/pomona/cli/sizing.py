@@ -38,7 +38,8 @@ def _intrinsics(spec: str | None) -> Any:
 
 def _pomona_segmenter() -> Any:
     """Issue 4's segmentation (``pomona.segment.segment_frame``), instances matched to the truth
-    boxes by IoU so each truth fruit is sized from pomona's own mask."""
+    boxes by IoU so each truth fruit is sized from pomona's own mask (each frame segmented once,
+    by ``frame_id``)."""
     try:
         from pomona.segment import segment_frame
     except ImportError:
@@ -52,24 +53,42 @@ def _pomona_segmenter() -> Any:
     from pomona.core.detections import Detections
     from pomona.core.labeled import LabeledFrame
 
-    def segment(lf: LabeledFrame) -> Detections:
+    cache: dict[str, Any] = {}
+
+    def match(lf: LabeledFrame) -> Detections:
         _, found = segment_frame(lf.frame)
         truth = lf.truth
         masks = np.zeros((len(truth), *lf.frame.shape_hw), bool)
         if len(found) and found.masks is not None and truth.masks is not None:
-            inter = np.einsum(
-                "ihw,jhw->ij", truth.masks.astype(np.float32), found.masks.astype(np.float32)
-            )
-            area_t = truth.masks.sum((1, 2))[:, None]
-            area_f = found.masks.sum((1, 2))[None, :]
-            iou = inter / np.maximum(area_t + area_f - inter, 1)
+            area_f = found.masks.sum((1, 2))
+            fb = found.xyxy_px
             for i in range(len(truth)):
-                j = int(np.argmax(iou[i]))
-                if iou[i, j] >= 0.3:
-                    masks[i] = found.masks[j]
-        boxes = truth.xyxy_px
-        return Detections(boxes, class_ids=truth.class_ids, masks=masks, data=dict(truth.data),
-                          class_names=truth.class_names)  # fmt: skip
+                # IoU on the truth box's crop, against the instances whose boxes overlap it
+                x0, y0, x1, y1 = truth.xyxy_px[i]
+                near = np.flatnonzero(
+                    (fb[:, 0] < x1) & (fb[:, 2] > x0) & (fb[:, 1] < y1) & (fb[:, 3] > y0)
+                )
+                if near.size == 0:
+                    continue
+                r0, c0 = max(int(y0), 0), max(int(x0), 0)
+                r1, c1 = int(np.ceil(y1)) + 1, int(np.ceil(x1)) + 1
+                t = truth.masks[i]
+                t_crop = t[r0:r1, c0:c1]
+                inter = found.masks[near, r0:r1, c0:c1][:, t_crop].sum(axis=1)
+                iou = inter / np.maximum(int(t.sum()) + area_f[near] - inter, 1)
+                k = int(np.argmax(iou))
+                if iou[k] >= 0.3:
+                    masks[i] = found.masks[near[k]]
+        return Detections(truth.xyxy_px, class_ids=truth.class_ids, masks=masks,
+                          data=dict(truth.data), class_names=truth.class_names)  # fmt: skip
+
+    def segment(lf: LabeledFrame) -> Detections:
+        # segmented and matched once per frame: every method × intrinsics pass reuses it
+        key = lf.frame.frame_id
+        if key not in cache:
+            cache[key] = match(lf)
+        result: Detections = cache[key]
+        return result
 
     return segment
 
@@ -114,6 +133,9 @@ def sizing(
         [], "--reference", help="ID=DIAMETER_MM of a reference object (repeatable)."
     ),
     intrinsics: str | None = typer.Option(None, help="Intrinsics preset name or file."),
+    register_depth: bool = typer.Option(
+        True, help="Align each frame's depth with its masks first (estimated pixel shift)."
+    ),
     synthetic: bool = typer.Option(False, help="Synthetic study: error vs range and visibility."),
     seed: int = typer.Option(0, help="Seed of the synthetic scenes."),
     scenes_per_range: int = typer.Option(2, min=1, help="Synthetic scenes per range."),
@@ -166,7 +188,10 @@ def sizing(
             raise InputError("--masks pomona", "frames with a colour image", "none")
         frames = colour
     refs = _parse_references(reference)
-    results = evaluate_sizing(frames, methods=methods, references=refs, segmenter=segmenter)
+    results = evaluate_sizing(
+        frames, methods=methods, references=refs, segmenter=segmenter,
+        register_depth=register_depth,
+    )  # fmt: skip
     which = "nominal"
     if refs:
         which = "calibrated_slope" if "calibrated_slope" in results[main] else "calibrated"
@@ -180,6 +205,8 @@ def sizing(
         "dataset": str(dataset),
         "frames": len(frames),
         "references": refs,
+        "register_depth": register_depth,
+        "shape_prior": "leave-one-fruit-out (methods using it)",
         "methods": results,
     }
     if json_:

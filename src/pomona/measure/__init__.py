@@ -2,11 +2,13 @@
 
 - :func:`measure_fruits` — one entry point, a method registry :data:`METHODS` (003's
   ``"ellipse-poles"``, ``"pinhole"``, ``"sphere-fit"``, ``"spheroid-fit"``,
-  ``"silhouette-sphere"`` (default), ``"silhouette-spheroid"``), quality flags;
+  ``"silhouette-sphere"``, ``"silhouette-spheroid"``, ``"silhouette-prior"`` (default),
+  ``"silhouette-oblate"``), quality flags;
 - :func:`calibrate_focal_scale` / :func:`reference_focal_scales` — focal length from reference
   objects of known size;
 - the pieces: :func:`moment_ellipse`, :func:`sigma_filter` (003 §2.4–2.5), :func:`fit_sphere`,
-  :func:`fit_sphere_robust`, :func:`fit_spheroid`;
+  :func:`fit_sphere_robust`, :func:`fit_spheroid`; the shape prior :func:`polar_ratio`,
+  :func:`sphere_to_equatorial`;
 - :mod:`pomona.measure.evaluate` — 003 Table 1 against caliper truth; :mod:`pomona.measure.bench`.
 
 See docs/sizing.md.
@@ -17,10 +19,12 @@ from __future__ import annotations
 from pomona.measure.ellipse import MaskEllipse, moment_ellipse
 from pomona.measure.fit import SpheroidFit, fit_spheroid
 from pomona.measure.poles import sigma_filter
+from pomona.measure.shape import polar_ratio, sphere_to_equatorial
 from pomona.measure.size import (
     DEFAULT_METHOD,
     METHODS,
     PAPER_METHOD,
+    PRIOR_METHODS,
     SizingOptions,
     calibrate_focal_scale,
     measure_fruits,
@@ -32,6 +36,7 @@ __all__ = [
     "DEFAULT_METHOD",
     "METHODS",
     "PAPER_METHOD",
+    "PRIOR_METHODS",
     "MaskEllipse",
     "SizingOptions",
     "SphereFit",
@@ -42,6 +47,8 @@ __all__ = [
     "fit_spheroid",
     "measure_fruits",
     "moment_ellipse",
+    "polar_ratio",
     "reference_focal_scales",
     "sigma_filter",
+    "sphere_to_equatorial",
 ]

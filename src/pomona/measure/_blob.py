@@ -30,6 +30,7 @@ class Blob:
         uv_px: (N, 2) float64 frame pixels ``(u, v)`` of the mask's pixels.
         z_m: (N,) float64 depth at those pixels (NaN invalid).
         touches_border: the mask reaches the first or last row or column of the frame.
+        others: (h, w) bool crop of the **other** detections' mask pixels, or None.
     """
 
     r0: int
@@ -41,6 +42,7 @@ class Blob:
     uv_px: NDArray[np.float64]
     z_m: NDArray[np.float64]
     touches_border: bool
+    others: NDArray[np.bool_] | None = None
 
     @property
     def valid(self) -> NDArray[np.bool_]:
@@ -66,6 +68,7 @@ def make_blob(
     r0: int,
     c0: int,
     frame_shape_hw: tuple[int, int],
+    others: NDArray[np.bool_] | None = None,
 ) -> Blob | None:
     """A :class:`Blob` from crops; None when the mask is empty."""
     v, u = np.nonzero(mask_crop)
@@ -91,6 +94,7 @@ def make_blob(
         uv_px=np.c_[uu, vv],
         z_m=z,
         touches_border=border,
+        others=others,
     )
 
 

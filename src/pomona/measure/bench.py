@@ -1,7 +1,8 @@
 """Speed of the sizing stage: ms per frame at 1920×1080 with ~30 fruit, per method, one thread.
 
 The frame is a rendered ``tree-row`` scene on the Azure Kinect 1080p sensor with ``n_fruits``
-fruit, sized from its ground-truth masks (so the figure is the sizing stage alone).
+fruit, sized from its ground-truth masks (so the figure is the sizing stage alone, depth
+registration included; its own time is the last row).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from pomona.measure.register import align_depth
 from pomona.measure.size import METHODS, measure_fruits
 
 
@@ -38,6 +40,20 @@ def bench_sizing(
         rows.append(
             {"method": method, "ms_per_frame": ms, "ms_per_fruit": ms / max(len(lf.truth), 1)}
         )
+    assert lf.truth.masks is not None
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        align_depth(lf.frame, lf.truth.masks, boxes_xyxy_px=lf.truth.xyxy_px)
+        times.append(1000.0 * (time.perf_counter() - t0))
+    ms = float(np.median(times))
+    rows.append(
+        {
+            "method": "(depth registration, included above)",
+            "ms_per_frame": ms,
+            "ms_per_fruit": ms / max(len(lf.truth), 1),
+        }
+    )
     h, w = lf.frame.shape_hw
     return {
         "resolution": f"{w}x{h}",

@@ -9,6 +9,7 @@ could not size (``too_little_depth``) is left out of the statistics and counted 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -22,7 +23,14 @@ from pomona.core.detections import Detections
 from pomona.core.labeled import LabeledFrame
 from pomona.errors import InputError
 from pomona.evaluate import size_error_stats
-from pomona.measure.size import METHODS, measure_fruits, reference_focal_scales
+from pomona.measure.register import align_depth
+from pomona.measure.size import (
+    METHODS,
+    PRIOR_METHODS,
+    SizingOptions,
+    measure_fruits,
+    reference_focal_scales,
+)
 
 Segmenter = Callable[[LabeledFrame], Detections]
 """Frame → detections index-aligned with its truth (``--masks pomona``)."""
@@ -55,14 +63,67 @@ def _column(truth: Detections, key: str, default: Any, n: int) -> NDArray[Any]:
     return np.full(n, default)
 
 
+def _fruit_ids(truth: Detections) -> list[str]:
+    labels = truth.data.get("label")
+    if labels is None:
+        return [f"#{i}" for i in range(len(truth))]
+    return [str(x) for x in labels]
+
+
+def leave_one_out_ratio_priors(
+    frames: Sequence[LabeledFrame],
+) -> dict[str, tuple[float, float]]:
+    """Per fruit id (``data["label"]``): the mean and SD (ddof 1) of the caliper
+    polar/equatorial ratio of all **other** fruit of the dataset (references excluded) — the
+    shape prior a method may use for that fruit without having seen its own truth."""
+    ratios: dict[str, float] = {}
+    for lf in frames:
+        t = lf.truth
+        ref = _column(t, "is_reference", False, len(t)).astype(bool)
+        for i, fid in enumerate(_fruit_ids(t)):
+            if ref[i]:
+                continue
+            eq = float(t.data["diameter_equatorial_mm"][i])
+            pol = float(t.data["diameter_polar_mm"][i])
+            if eq > 0 and pol > 0:
+                ratios[fid] = pol / eq
+    out: dict[str, tuple[float, float]] = {}
+    for fid in ratios:
+        rest = np.array([r for k, r in ratios.items() if k != fid])
+        if rest.size >= 2:
+            out[fid] = (float(np.clip(rest.mean(), 0.4, 1.0)), float(max(rest.std(ddof=1), 1e-3)))
+    return out
+
+
+def _with_priors(dets: Detections, truth: Detections, priors: Mapping[str, Any]) -> Detections:
+    default = SizingOptions().shape_ratio_prior
+    col = np.array([priors.get(fid, default) for fid in _fruit_ids(truth)], dtype=np.float64)
+    return dataclasses.replace(dets, data={**dets.data, "shape_ratio_prior": col})
+
+
 def collect_samples(
     frames: Sequence[LabeledFrame],
     *,
     method: str,
     focal_scale: float = 1.0,
     segmenter: Segmenter | None = None,
+    ratio_prior: str = "loo",
+    register_depth: bool = True,
 ) -> SizingSamples:
-    """Run ``method`` on every frame (intrinsics scaled by ``focal_scale``) and pair with truth."""
+    """Run ``method`` on every frame (intrinsics scaled by ``focal_scale``) and pair with truth.
+
+    ``ratio_prior``: for the methods of :data:`~pomona.measure.size.PRIOR_METHODS`, ``"loo"``
+    gives each fruit the shape prior of :func:`leave_one_out_ratio_priors` (its own calipers
+    unseen); ``"fixed"`` uses ``SizingOptions.shape_ratio_prior`` for all. ``register_depth``:
+    align each frame's depth with the masks being sized
+    (:func:`~pomona.measure.register.align_depth`)."""
+    if ratio_prior not in ("loo", "fixed"):
+        raise InputError("ratio_prior", "'loo' or 'fixed'", repr(ratio_prior))
+    priors = (
+        leave_one_out_ratio_priors(frames)
+        if ratio_prior == "loo" and method in PRIOR_METHODS
+        else None
+    )
     cols: dict[str, list[Any]] = {k: [] for k in SizingSamples.__dataclass_fields__}
     for lf in frames:
         truth = lf.truth
@@ -73,7 +134,9 @@ def collect_samples(
         if focal_scale != 1.0:
             frame = frame.with_intrinsics(frame.require_intrinsics().with_focal_scale(focal_scale))
         dets = truth if segmenter is None else segmenter(lf)
-        fruits = measure_fruits(frame, dets, method=method)
+        if priors is not None:
+            dets = _with_priors(dets, truth, priors)
+        fruits = measure_fruits(frame, dets, method=method, register_depth=register_depth)
         ref = _column(truth, "is_reference", False, n).astype(bool)
         occ = _column(truth, "occluded", False, n).astype(bool)
         vis = _column(truth, "visible_fraction", np.nan, n).astype(np.float64)
@@ -133,14 +196,18 @@ def subset_tables(samples: SizingSamples) -> dict[str, Any]:
 
 
 def dataset_focal_scale(
-    frames: Sequence[LabeledFrame], references: Mapping[str, float], *, method: str
+    frames: Sequence[LabeledFrame],
+    references: Mapping[str, float],
+    *,
+    method: str,
+    register_depth: bool = True,
 ) -> tuple[float, dict[str, list[float]]]:
     """Focal scale pooled over frames: the geometric mean of every reference's per-frame scale
     (:func:`~pomona.measure.size.reference_focal_scales`), and those scales by label."""
     per: dict[str, list[float]] = {k: [] for k in references}
     for lf in frames:
         for label, k in reference_focal_scales(
-            lf.frame, lf.truth, references, method=method
+            lf.frame, lf.truth, references, method=method, register_depth=register_depth
         ).items():
             per[label].append(k)
     allk = [k for v in per.values() for k in v]
@@ -157,6 +224,7 @@ def reference_sizes_mm(
     *,
     method: str,
     focal_scale: float,
+    register_depth: bool = True,
 ) -> dict[str, list[float]]:
     """Mean of the two diameters measured for each reference in each frame, at ``focal_scale``."""
     out: dict[str, list[float]] = {k: [] for k in references}
@@ -168,7 +236,9 @@ def reference_sizes_mm(
         frame = lf.frame.with_intrinsics(
             lf.frame.require_intrinsics().with_focal_scale(focal_scale)
         )
-        for f in measure_fruits(frame, lf.truth[idx], method=method):
+        if register_depth and lf.truth.masks is not None:
+            frame, _ = align_depth(frame, lf.truth.masks, boxes_xyxy_px=lf.truth.xyxy_px)
+        for f in measure_fruits(frame, lf.truth[idx], method=method, register_depth=False):
             sizes = [d for d in (f.diameter_equatorial_mm, f.diameter_polar_mm) if d is not None]
             if sizes:
                 out[f.label].append(float(np.mean(sizes)))
@@ -176,7 +246,11 @@ def reference_sizes_mm(
 
 
 def scale_and_offset(
-    frames: Sequence[LabeledFrame], references: Mapping[str, float], *, method: str
+    frames: Sequence[LabeledFrame],
+    references: Mapping[str, float],
+    *,
+    method: str,
+    register_depth: bool = True,
 ) -> tuple[float, float]:
     """Focal scale and size offset from references of **two or more sizes**.
 
@@ -190,7 +264,9 @@ def scale_and_offset(
         raise InputError("references", "two or more different sizes", str(sizes))
     k, b = 1.0, 0.0
     for _ in range(2):
-        meas = reference_sizes_mm(frames, references, method=method, focal_scale=k)
+        meas = reference_sizes_mm(
+            frames, references, method=method, focal_scale=k, register_depth=register_depth
+        )
         x = [references[lab] for lab, v in meas.items() for _ in v]
         y = [m for v in meas.values() for m in v]
         if len(set(x)) < 2:
@@ -206,32 +282,35 @@ def evaluate_sizing(
     methods: Iterable[str],
     references: Mapping[str, float] | None = None,
     segmenter: Segmenter | None = None,
+    register_depth: bool = True,
 ) -> dict[str, Any]:
     """Table 1 per method: ``{method: {"nominal": {subset: table}, "calibrated": {...,
     "focal_scale": k, "reference_scales": {...}}, "calibrated_slope": {..., "focal_scale": k,
     "reference_offset_mm": b}}}`` (``calibrated`` only with references: each reference's size
     ratio, :func:`dataset_focal_scale`; ``calibrated_slope`` with references of two or more sizes:
-    :func:`scale_and_offset`)."""
+    :func:`scale_and_offset`). ``register_depth`` aligns each frame's depth with the masks
+    first (:func:`~pomona.measure.register.align_depth`)."""
     out: dict[str, Any] = {}
     for method in methods:
         if method not in METHODS:
             raise InputError("sizing method", f"one of {list(METHODS)} or 'all'", repr(method))
+        kw: dict[str, Any] = {"segmenter": segmenter, "register_depth": register_depth}
         entry: dict[str, Any] = {
-            "nominal": subset_tables(collect_samples(frames, method=method, segmenter=segmenter))
+            "nominal": subset_tables(collect_samples(frames, method=method, **kw))
         }
         if references:
-            k, per = dataset_focal_scale(frames, references, method=method)
-            cal = subset_tables(
-                collect_samples(frames, method=method, focal_scale=k, segmenter=segmenter)
+            k, per = dataset_focal_scale(
+                frames, references, method=method, register_depth=register_depth
             )
+            cal = subset_tables(collect_samples(frames, method=method, focal_scale=k, **kw))
             cal["focal_scale"] = k
             cal["reference_scales"] = per
             entry["calibrated"] = cal
             if len({float(v) for v in references.values()}) >= 2:
-                k2, b2 = scale_and_offset(frames, references, method=method)
-                cal2 = subset_tables(
-                    collect_samples(frames, method=method, focal_scale=k2, segmenter=segmenter)
+                k2, b2 = scale_and_offset(
+                    frames, references, method=method, register_depth=register_depth
                 )
+                cal2 = subset_tables(collect_samples(frames, method=method, focal_scale=k2, **kw))
                 cal2["focal_scale"] = k2
                 cal2["reference_offset_mm"] = b2
                 entry["calibrated_slope"] = cal2

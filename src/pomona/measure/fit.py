@@ -1,9 +1,11 @@
 """Sphere and spheroid fits to a fruit's surface points, optionally tied to its silhouette.
 
 Model: a spheroid with centre ``c``, equatorial radius ``a`` and polar radius ``b = a·e^t`` whose
-polar axis is the camera's y axis (image vertical: fruit hanging under their stem, seen by a level
-camera; 003 measures the polar diameter in the image plane too). Mapping ``y → c_y + (y − c_y)/e^t``
-turns it into the sphere of radius ``a`` about ``c``, in which two kinds of residual are measured:
+polar axis ``n`` lies in the image plane: the camera's y axis by default (image vertical: fruit
+hanging under their stem, seen by a level camera; 003 measures the polar diameter in the image
+plane too), or ``n = (−sin φ, cos φ, 0)`` with φ fitted (``free_axis``). Mapping the component
+along ``n`` ``s → s/e^t`` turns it into the sphere of radius ``a`` about ``c``, in which two kinds
+of residual are measured:
 
 * **depth**: for each surface point ``p``, ``(‖T(p) − c‖ − a) / σ_depth`` (approximately the
   geometric distance to the surface);
@@ -11,7 +13,8 @@ turns it into the sphere of radius ``a`` about ``c``, in which two kinds of resi
   so the distance from ``c`` to the (mapped) ray equals ``a``: ``(dist − a) / σ_sil``. Rays through
   contour pixels where the fruit is occluded (something nearer lies just outside the mask, or the
   frame ends) only say the fruit extends at least that far: the residual is one-sided,
-  ``max(0, dist − a) / σ_sil``.
+  ``max(0, dist − a) / σ_sil``. Rays through pixels where something *behind* the fruit is seen
+  say the fruit does not reach them: ``max(0, a − dist) / σ_sil`` (free space).
 
 The fit minimises the robust (``soft_l1``) sum of squares (scipy's trust-region least squares), so
 mixed pixels, flying pixels, leaf points and stray mask pixels are down-weighted rather than
@@ -48,6 +51,8 @@ class SpheroidFit:
         rms_depth_residual_m: RMS of the depth residuals (metres) over the points.
         n_points: depth points used.
         n_silhouette: silhouette rays used (tangent + one-sided).
+        axis_angle_rad: φ of the polar axis ``(−sin φ, cos φ, 0)`` in the image plane, in
+            ``[−π/2, π/2)`` (0: the camera's y axis, image vertical).
     """
 
     center_m: F64
@@ -56,6 +61,7 @@ class SpheroidFit:
     rms_depth_residual_m: float
     n_points: int
     n_silhouette: int
+    axis_angle_rad: float = 0.0
 
 
 def _rays(name: str, value: ArrayLike | None) -> F64:
@@ -70,12 +76,24 @@ def _rays(name: str, value: ArrayLike | None) -> F64:
     return unit
 
 
-def _ray_distance(center: F64, scale: float, rays: F64) -> F64:
-    """Distance from ``center`` to rays through the origin, after the y-map of the module doc."""
-    o = -center.copy()
-    o[1] /= scale
-    d = rays.copy()
-    d[:, 1] /= scale
+def _axis(angle_rad: float) -> F64:
+    """Unit polar axis in the image plane: ``(−sin φ, cos φ, 0)`` (φ = 0 is the camera's y)."""
+    return np.array([-math.sin(angle_rad), math.cos(angle_rad), 0.0])
+
+
+def _squash(v: F64, axis: F64, scale: float) -> F64:
+    """``v`` (…, 3) with its component along ``axis`` divided by ``scale`` (the map of the
+    module doc: the spheroid becomes the sphere of radius ``a``)."""
+    s = v @ axis
+    out: F64 = v + np.multiply.outer(s * (1.0 / scale - 1.0), axis)
+    return out
+
+
+def _ray_distance(center: F64, scale: float, rays: F64, axis: F64 | None = None) -> F64:
+    """Distance from ``center`` to rays through the origin, after the map of the module doc."""
+    ax = np.array([0.0, 1.0, 0.0]) if axis is None else axis
+    o = _squash(-center, ax, scale)
+    d = _squash(rays, ax, scale)
     cross = np.cross(o[None, :], d)
     out: F64 = np.linalg.norm(cross, axis=1) / np.linalg.norm(d, axis=1)
     return out
@@ -88,7 +106,11 @@ def fit_spheroid(
     init_radius_m: float,
     tangent_rays: ArrayLike | None = None,
     inside_rays: ArrayLike | None = None,
+    outside_rays: ArrayLike | None = None,
     free_ratio: bool = True,
+    free_axis: bool = False,
+    oblate: bool = False,
+    init_axis_angle_rad: float = 0.0,
     ratio_sd: float = 0.08,
     radius_prior_m: tuple[float, float] | None = None,
     depth_sd_m: float = 0.004,
@@ -103,7 +125,16 @@ def fit_spheroid(
         init_center_m, init_radius_m: starting values (e.g. the pinhole estimate).
         tangent_rays: (M, 3) viewing rays through the fruit's silhouette (tangent to it).
         inside_rays: (K, 3) rays through occlusion-edge pixels (the fruit reaches at least there).
+        outside_rays: (L, 3) rays through pixels where something behind the fruit is seen (the
+            fruit does not reach there): one-sided, ``max(0, a − dist) / σ_sil``.
         free_ratio: fit ``b ≠ a`` (spheroid); False fits a sphere.
+        free_axis: fit the polar axis's direction in the image plane, ``(−sin φ, cos φ, 0)``,
+            instead of fixing it to the camera's y axis (φ = 0). A fruit whose polar axis tilts
+            towards the camera has a silhouette like that of a spheroid with its axis in the
+            image plane and a ratio ``b/a`` nearer 1 (:func:`pomona.measure.shape.polar_ratio`).
+        oblate: bound ``b ≤ a`` (apples, pomegranates): then ``2a`` is the silhouette's major
+            axis, which for an oblate fruit is its equatorial diameter whatever its orientation.
+        init_axis_angle_rad: starting φ (e.g. the visible ellipse's major-axis angle).
         ratio_sd: prior standard deviation of ``log(b/a)``.
         radius_prior_m: optional ``(r₀, σ_r)`` prior on ``a``.
         depth_sd_m: scale of the depth residuals (sensor noise).
@@ -115,32 +146,38 @@ def fit_spheroid(
     pts = pts[np.isfinite(pts).all(axis=1)]
     tan = _rays("tangent_rays", tangent_rays)
     ins = _rays("inside_rays", inside_rays)
+    outs = _rays("outside_rays", outside_rays)
     if len(pts) + len(tan) < 4:
         raise InputError(
             "points_m", "at least 4 points and silhouette rays", str(len(pts) + len(tan))
         )
     c0 = np.asarray(init_center_m, dtype=np.float64).reshape(3)
     lo_r, hi_r = radius_bounds_m
-    x0 = np.r_[c0, min(max(float(init_radius_m), lo_r * 1.001), hi_r * 0.999), 0.0]
-    lower = np.r_[-np.inf, -np.inf, -np.inf, lo_r, -0.5]
-    upper = np.r_[np.inf, np.inf, np.inf, hi_r, 0.5]
-    if not free_ratio:
-        x0, lower, upper = x0[:4], lower[:4], upper[:4]
+    t_hi = 0.0 if oblate else 0.5
+    r_init = min(max(float(init_radius_m), lo_r * 1.001), hi_r * 0.999)
+    x0 = np.r_[c0, r_init, -1e-3 if oblate else 0.0, init_axis_angle_rad]
+    lower = np.r_[-np.inf, -np.inf, -np.inf, lo_r, -0.5, -np.inf]
+    upper = np.r_[np.inf, np.inf, np.inf, hi_r, t_hi, np.inf]
+    n_par = 6 if (free_ratio and free_axis) else 5 if free_ratio else 4
+    x0, lower, upper = x0[:n_par], lower[:n_par], upper[:n_par]
+    fixed_axis = _axis(init_axis_angle_rad)
 
     n_data = len(pts) + len(tan) + len(ins)
 
     def residuals(x: F64) -> F64:
         c, a = x[:3], x[3]
         scale = math.exp(x[4]) if free_ratio else 1.0
+        ax = _axis(float(x[5])) if n_par == 6 else fixed_axis
         parts: list[F64] = []
         if len(pts):
-            q = pts - c
-            q[:, 1] /= scale
+            q = _squash(pts - c, ax, scale)
             parts.append((np.linalg.norm(q, axis=1) - a) / depth_sd_m)
         if len(tan):
-            parts.append((_ray_distance(c, scale, tan) - a) / silhouette_sd_m)
+            parts.append((_ray_distance(c, scale, tan, ax) - a) / silhouette_sd_m)
         if len(ins):
-            parts.append(np.maximum(_ray_distance(c, scale, ins) - a, 0.0) / silhouette_sd_m)
+            parts.append(np.maximum(_ray_distance(c, scale, ins, ax) - a, 0.0) / silhouette_sd_m)
+        if len(outs):
+            parts.append(np.maximum(a - _ray_distance(c, scale, outs, ax), 0.0) / silhouette_sd_m)
         if free_ratio:
             parts.append(np.array([x[4] / ratio_sd]))
         if radius_prior_m is not None:
@@ -155,14 +192,15 @@ def fit_spheroid(
         "max_nfev": max_nfev,
         "bounds": (lower, upper),
     }
-    sol = least_squares(residuals, x0, x_scale=np.r_[[0.01] * 4, [0.1]][: len(x0)], **kwargs)
+    sol = least_squares(residuals, x0, x_scale=np.r_[[0.01] * 4, [0.1], [0.3]][:n_par], **kwargs)
     x = sol.x
     center = x[:3]
     a = abs(float(x[3]))
     b = a * (math.exp(float(x[4])) if free_ratio else 1.0)
+    angle = float(x[5]) if n_par == 6 else float(init_axis_angle_rad)
+    angle = (angle + 0.5 * math.pi) % math.pi - 0.5 * math.pi
     if len(pts):
-        q = pts - center
-        q[:, 1] *= a / b
+        q = _squash(pts - center, _axis(angle), b / a)
         rms = float(np.sqrt(np.mean((np.linalg.norm(q, axis=1) - a) ** 2)))
     else:
         rms = float("nan")
@@ -173,4 +211,5 @@ def fit_spheroid(
         rms_depth_residual_m=rms,
         n_points=len(pts),
         n_silhouette=int(len(tan) + len(ins)),
+        axis_angle_rad=angle,
     )

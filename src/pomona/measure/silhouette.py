@@ -85,6 +85,10 @@ def contour_pixels(
     if blob.c0 + ww >= w:
         edge[:, -1] = True
     occluded |= edge
+    if blob.others is not None:
+        # next to another detection's mask the outline may be that neighbour's, not the fruit's
+        near_other = cv2.dilate((blob.others & ~blob.mask).astype(np.uint8), _square(2))
+        occluded |= near_other.astype(bool)
     if box_xyxy_px is not None:
         x0, y0, x1, y1 = (float(t) for t in box_xyxy_px)
         rows = (math.ceil(y0) - blob.r0, math.floor(y1) - blob.r0)
@@ -114,6 +118,34 @@ def contour_pixels(
     step = max(1, int(np.ceil(u.size / max_rays)))
     uv, occ = uv[::step], occ[::step]
     return uv[~occ], uv[occ]
+
+
+def free_space_pixels(
+    blob: Blob,
+    *,
+    behind_m: float,
+    gap_px: int = 2,
+    max_rays: int = 200,
+) -> NDArray[np.float64]:
+    """Frame pixels ``(u, v)`` (K, 2) of the crop where something **behind** the fruit is seen.
+
+    A pixel outside the mask whose valid depth is beyond ``behind_m`` (farther than any point of
+    the fruit) shows that the fruit does not cover it: had the fruit been there it would have
+    hidden what is behind. So the whole fruit's silhouette — the amodal one, occluded parts
+    included — must leave these pixels out. Pixels within ``gap_px`` of the mask are skipped
+    (mixed and misregistered depth at the edge); nearer pixels (occluders) and invalid depth
+    say nothing. A regular subsample of at most ``max_rays`` is returned."""
+    m8 = blob.mask.astype(np.uint8)
+    near_mask = cv2.dilate(m8, _square(gap_px)).astype(bool)
+    d = blob.depth_m
+    with np.errstate(invalid="ignore"):
+        free = ~near_mask & np.isfinite(d) & (d > behind_m)
+    v, u = np.nonzero(free)
+    if u.size == 0:
+        return np.zeros((0, 2))
+    step = max(1, int(np.ceil(u.size / max_rays)))
+    out: NDArray[np.float64] = np.c_[u[::step] + blob.c0, v[::step] + blob.r0].astype(np.float64)
+    return out
 
 
 def silhouette(

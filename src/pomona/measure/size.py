@@ -10,10 +10,17 @@ frame and returns one :class:`~pomona.core.Fruit` per detection (index-aligned, 
 ``"spheroid-fit"``          robust spheroid (vertical polar axis) on the depth points
 ``"silhouette-sphere"``     robust sphere fitted to depth and the mask's real silhouette edges
 ``"silhouette-spheroid"``   the same with a spheroid (:mod:`pomona.measure.fit`)
+``"silhouette-prior"``      silhouette sphere for the equator, polar = shape prior × equator
+``"silhouette-oblate"``     oblate spheroid with a fitted axis direction; polar from the
+                            apparent ratio and the prior (:mod:`pomona.measure.shape`)
 ==========================  ================================================================
 
-The default, :data:`DEFAULT_METHOD`, was chosen by ``pomona eval sizing`` on ak-apple-rgbd
-(docs/sizing.md has the figures); the paper's method stays selectable by name.
+Before sizing, the depth is aligned with the masks by an estimated pixel shift
+(``register_depth``, :mod:`pomona.measure.register`).
+
+The default, :data:`DEFAULT_METHOD`, was chosen by ``pomona eval sizing`` on ak-apple-rgbd, its
+shape prior leave-one-apple-out (docs/sizing.md has the figures); the paper's method stays
+selectable by name.
 
 Quality (``Fruit.quality``): ``valid_depth_count`` is the number of depth points the method used;
 ``visible_fraction`` is the mask's area over the area of the measured fruit's projection
@@ -41,11 +48,21 @@ from pomona.core.detections import Detections
 from pomona.core.frames import RGBDFrame
 from pomona.core.results import Fruit, FruitQuality
 from pomona.errors import InputError
-from pomona.measure._blob import Blob, Measurement, backproject, crop_ranges, focal_px, make_blob
+from pomona.measure._blob import (
+    Blob,
+    Measurement,
+    backproject,
+    crop_ranges,
+    focal_px,
+    make_blob,
+    unit_rays,
+)
 from pomona.measure.fit import fit_spheroid
 from pomona.measure.pinhole import measure_pinhole
 from pomona.measure.poles import PolarAxis, measure_poles, sigma_filter
-from pomona.measure.silhouette import silhouette
+from pomona.measure.register import align_depth
+from pomona.measure.shape import polar_ratio, sphere_to_equatorial
+from pomona.measure.silhouette import free_space_pixels, silhouette
 from pomona.measure.sphere import fit_sphere_robust
 
 
@@ -70,6 +87,25 @@ class SizingOptions:
             the contour next to foreign pixels (:func:`_surface_layer`).
         depth_sd_m: depth-noise scale of the fits.
         silhouette_sd_px: silhouette residual scale in pixels.
+        shape_ratio_prior: ``(ρ̄, σ_ρ)``, the prior of the polar/equatorial ratio of the fruit
+            (``silhouette-oblate``; :func:`pomona.measure.shape.polar_ratio`). The default is
+            the mean and SD over the 26 ak-apple-rgbd apples' calipers; its figures on that
+            data are reported leave-one-apple-out (docs/sizing.md). Set it for other fruit
+            (003's pomegranates: 7.89 / 8.91 cm ≈ 0.89).
+        apparent_ratio_sd: prior SD of log(b/a) of the silhouette in ``silhouette-oblate``'s fit
+            (loose: the silhouette, not the prior, should set the apparent ratio).
+        exclude_shared: in the silhouette fits, drop mask pixels another detection also claims
+            and make contour pixels next to another detection's mask occlusion edges (the
+            fruit may continue under its neighbour; :func:`_without_shared`).
+        free_space: in the silhouette fits, pixels around the fruit where something behind it is
+            seen bound its amodal outline from outside
+            (:func:`~pomona.measure.silhouette.free_space_pixels`).
+        sphere_is_axis_mean: ``silhouette-prior`` reads the fitted sphere's diameter as the
+            mean of the silhouette's axes and divides it by
+            :func:`~pomona.measure.shape.sphere_to_equatorial` for the equatorial diameter
+            (off: the sphere's diameter is the equatorial one; docs/sizing.md has both).
+        ratio_obs_sd: SD of the apparent ratio when the whole outline is a real edge; divided
+            by the real-edge share of the contour (at least 0.1) for occluded fruit.
     """
 
     n_sigma: float = 1.0
@@ -84,6 +120,12 @@ class SizingOptions:
     max_amodal_growth: float = 1.5
     depth_sd_m: float = 0.004
     silhouette_sd_px: float = 1.0
+    shape_ratio_prior: tuple[float, float] = (0.957, 0.061)
+    apparent_ratio_sd: float = 0.15
+    ratio_obs_sd: float = 0.03
+    exclude_shared: bool = False
+    sphere_is_axis_mean: bool = False
+    free_space: bool = False
 
 
 Method = Callable[[Blob, CameraIntrinsics, SizingOptions, NDArray[np.float64]], Measurement]
@@ -172,9 +214,13 @@ def _spheroid(
     *,
     rays: bool,
     free: bool,
+    oblate: bool = False,
+    prior: bool = False,
 ) -> Measurement:
     if int(blob.valid.sum()) < max(opt.min_valid_points, 4):
         return _too_little(blob, int(blob.valid.sum()))
+    if rays and opt.exclude_shared:
+        blob = _without_shared(blob)
     if opt.surface_layer:
         pts, foreign = _surface_layer(blob, intr, opt)
     else:
@@ -185,21 +231,31 @@ def _spheroid(
     assert start.center_m is not None
     assert start.diameter_equatorial_m is not None
     r0 = 0.5 * start.diameter_equatorial_m
-    tangent = inside = None
+    tangent = inside = outside = None
+    real_fraction = 0.0
     z_med = float(np.median(pts[:, 2]))
     if rays:
         sil = silhouette(
             blob, intr, surface_depth_m=z_med, radius_m=r0, box_xyxy_px=box, foreign=foreign
         )
         tangent, inside = sil.tangent_rays, sil.inside_rays
+        real_fraction = sil.real_fraction
+        if opt.free_space:
+            # anything beyond the median surface + 2 r lies behind the whole fruit
+            free_uv = free_space_pixels(blob, behind_m=z_med + 2.0 * r0)
+            outside = unit_rays(free_uv, intr) if len(free_uv) else None
     fit = fit_spheroid(
         pts,
         init_center_m=start.center_m,
         init_radius_m=r0,
         tangent_rays=tangent,
         inside_rays=inside,
+        outside_rays=outside,
         free_ratio=free,
-        ratio_sd=opt.ratio_sd,
+        free_axis=oblate,
+        oblate=oblate,
+        init_axis_angle_rad=blob.ellipse.angle_rad if oblate else 0.0,
+        ratio_sd=opt.apparent_ratio_sd if oblate else opt.ratio_sd,
         radius_prior_m=opt.radius_prior_m,
         radius_bounds_m=opt.radius_bounds_m,
         depth_sd_m=opt.depth_sd_m,
@@ -210,14 +266,52 @@ def _spheroid(
         # the visible extent; keep the visible extent's pinhole size of the major axis for both
         # diameters (a fragment's minor axis measures the fragment, not the fruit's shape)
         d = start.diameter_equatorial_m
-        return Measurement(start.center_m, d, d, len(pts), int(blob.valid.sum()))
+        if prior:
+            return Measurement(start.center_m, d * opt.shape_ratio_prior[0], d, len(pts),
+                               int(blob.valid.sum()))  # fmt: skip
+        d_pol = d * _polar_ratio(1.0, 0.0, opt) if oblate else d
+        return Measurement(start.center_m, d_pol, d, len(pts), int(blob.valid.sum()))
+    d_pol = 2.0 * fit.polar_radius_m
+    if prior:
+        rho = opt.shape_ratio_prior[0]
+        d_eq = 2.0 * fit.equatorial_radius_m
+        if opt.sphere_is_axis_mean:
+            d_eq /= sphere_to_equatorial(rho)
+        return Measurement(fit.center_m, rho * d_eq, d_eq, fit.n_points, int(blob.valid.sum()))
+    if oblate:
+        apparent = fit.polar_radius_m / fit.equatorial_radius_m
+        d_pol = 2.0 * fit.equatorial_radius_m * _polar_ratio(apparent, real_fraction, opt)
     return Measurement(
         fit.center_m,
-        2.0 * fit.polar_radius_m,
+        d_pol,
         2.0 * fit.equatorial_radius_m,
         fit.n_points,
         int(blob.valid.sum()),
     )
+
+
+def _without_shared(blob: Blob) -> Blob:
+    """``blob`` without the pixels another detection's mask also claims (masks cut by
+    overlapping boxes, as ak-apple-rgbd's mask ∩ box, hand a neighbour's pixels to both): they
+    are evidence for neither outline. Unchanged when nothing is shared or too little is left."""
+    if blob.others is None:
+        return blob
+    shared = blob.mask & blob.others
+    if not shared.any():
+        return blob
+    own = blob.mask & ~shared
+    if int((own & np.isfinite(blob.depth_m)).sum()) < 20:
+        return blob
+    out = make_blob(own, blob.depth_m, blob.r0, blob.c0, blob.frame_shape_hw, blob.others)
+    return blob if out is None else out
+
+
+def _polar_ratio(apparent: float, real_fraction: float, opt: SizingOptions) -> float:
+    """ρ estimate (:func:`~pomona.measure.shape.polar_ratio`); the apparent ratio's SD grows as
+    the real-edge share of the outline shrinks."""
+    mean, sd = opt.shape_ratio_prior
+    obs_sd = opt.ratio_obs_sd / max(real_fraction, 0.1)
+    return polar_ratio(min(apparent, 1.0), prior_mean=mean, prior_sd=sd, obs_sd=obs_sd)
 
 
 def _spheroid_fit(
@@ -238,6 +332,18 @@ def _sil_spheroid(
     return _spheroid(blob, intr, opt, box, rays=True, free=True)
 
 
+def _sil_oblate(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return _spheroid(blob, intr, opt, box, rays=True, free=True, oblate=True)
+
+
+def _sil_prior(
+    blob: Blob, intr: CameraIntrinsics, opt: SizingOptions, box: NDArray[np.float64]
+) -> Measurement:
+    return _spheroid(blob, intr, opt, box, rays=True, free=False, prior=True)
+
+
 METHODS: Mapping[str, Method] = {
     "ellipse-poles": _poles,
     "pinhole": _pinhole,
@@ -245,14 +351,20 @@ METHODS: Mapping[str, Method] = {
     "spheroid-fit": _spheroid_fit,
     "silhouette-sphere": _sil_sphere,
     "silhouette-spheroid": _sil_spheroid,
+    "silhouette-oblate": _sil_oblate,
+    "silhouette-prior": _sil_prior,
 }
 """Sizing methods by name (see the module docstring)."""
+
+PRIOR_METHODS = frozenset({"silhouette-prior", "silhouette-oblate"})
+"""Methods that use the shape prior ``SizingOptions.shape_ratio_prior``."""
 
 PAPER_METHOD = "ellipse-poles"
 """003's method."""
 
-DEFAULT_METHOD = "silhouette-sphere"
-"""The default: the best on ak-apple-rgbd with the dataset's masks (docs/sizing.md)."""
+DEFAULT_METHOD = "silhouette-prior"
+"""The default: the best on ak-apple-rgbd with the dataset's masks, its shape prior
+leave-one-apple-out (docs/sizing.md)."""
 
 
 def check_method(method: str) -> str:
@@ -292,6 +404,7 @@ def measure_fruits(
     occluded_below: float = 0.75,
     plausible_diameter_mm: tuple[float, float] = (20.0, 250.0),
     margin_px: int = 8,
+    register_depth: bool = True,
     options: SizingOptions | None = None,
     **option_overrides: Any,
 ) -> tuple[Fruit, ...]:
@@ -300,11 +413,16 @@ def measure_fruits(
     Args:
         frame: an RGB-D frame with depth registered to the masks' image and intrinsics.
         detections: the fruit, with (N, H, W) masks (without masks the ellipse inscribed in each
-            box stands in for it).
+            box stands in for it). A data column ``shape_ratio_prior`` ((N, 2): mean and SD of
+            polar/equatorial) overrides ``SizingOptions.shape_ratio_prior`` per detection.
         method: a name in :data:`METHODS`.
         occluded_below: visible fraction under which ``occluded`` is flagged.
         plausible_diameter_mm: outside this range a size is flagged ``size_implausible``.
         margin_px: crop margin around each box.
+        register_depth: first shift the depth by the offset that best aligns it with the
+            detections' masks (:func:`~pomona.measure.register.align_depth`; needs 3+ masks,
+            else nothing is shifted; on by default: chosen by the ak-apple-rgbd benchmark,
+            docs/sizing.md).
         options: :class:`SizingOptions`; ``option_overrides`` replace single fields of it.
 
     Returns:
@@ -321,6 +439,8 @@ def measure_fruits(
                 str(unknown),
             )
         opt = SizingOptions(**{**_asdict(opt), **option_overrides})
+    if register_depth and detections.masks is not None and len(detections) >= 3:
+        frame, _ = align_depth(frame, detections.masks, boxes_xyxy_px=detections.xyxy_px)
     depth = frame.require_depth()
     intr = frame.require_intrinsics()
     shape = frame.shape_hw
@@ -335,13 +455,22 @@ def measure_fruits(
         box = detections.xyxy_px[i]
         r0, r1, c0, c1 = crop_ranges(box, shape, margin_px)
         full = detections.masks[i] if detections.masks is not None else _box_mask(box, shape)
-        blob = make_blob(full[r0:r1, c0:c1], depth[r0:r1, c0:c1], r0, c0, shape)
+        others: NDArray[np.bool_] | None = None
+        if detections.masks is not None and len(detections) > 1:
+            others = np.asarray(
+                np.delete(detections.masks[:, r0:r1, c0:c1], i, axis=0).any(axis=0), dtype=bool
+            )
+        blob = make_blob(full[r0:r1, c0:c1], depth[r0:r1, c0:c1], r0, c0, shape, others)
         flags: list[str] = []
         vis: float | None = None
         if blob is None:
             meas = Measurement(None, None, None, 0, 0)
         else:
-            meas = fn(blob, intr, opt, box)
+            opt_i = _detection_options(opt, detections, i)
+            if _is_reference(detections, i):
+                # a calibration object is a sphere, whatever the fruit's shape prior
+                opt_i = SizingOptions(**{**_asdict(opt_i), "shape_ratio_prior": (1.0, 1e-3)})
+            meas = fn(blob, intr, opt_i, box)
             if blob.touches_border:
                 flags.append("truncated")
         if meas.center_m is None or meas.diameter_equatorial_m is None:
@@ -383,6 +512,21 @@ def measure_fruits(
     return tuple(fruits)
 
 
+def _detection_options(opt: SizingOptions, detections: Detections, i: int) -> SizingOptions:
+    """``opt`` with the detection's own shape prior when it carries one (data column
+    ``shape_ratio_prior``, (N, 2): e.g. per cultivar, or leave-one-out in an evaluation)."""
+    col = detections.data.get("shape_ratio_prior")
+    if col is None:
+        return opt
+    mean, sd = (float(v) for v in np.asarray(col[i], dtype=np.float64).reshape(2))
+    if not (0.4 <= mean <= 1.0 and sd > 0):
+        raise InputError(
+            "detections.data['shape_ratio_prior']", "rows (mean in [0.4, 1], sd > 0)",
+            f"row {i}: ({mean}, {sd})",
+        )  # fmt: skip
+    return SizingOptions(**{**_asdict(opt), "shape_ratio_prior": (mean, sd)})
+
+
 def _asdict(opt: SizingOptions) -> dict[str, Any]:
     return {k: getattr(opt, k) for k in SizingOptions.__dataclass_fields__}
 
@@ -408,6 +552,7 @@ def reference_focal_scales(
     *,
     method: str = DEFAULT_METHOD,
     iterations: int = 6,
+    register_depth: bool = True,
 ) -> dict[str, float]:
     """Focal-length scale factor implied by each reference object found in ``detections``.
 
@@ -425,6 +570,8 @@ def reference_focal_scales(
         references: label → true diameter in millimetres (e.g. ``{"BALL_060": 60.0}``).
         method: sizing method.
         iterations: fixed-point steps.
+        register_depth: align the depth with all of ``detections``' masks first (as
+            :func:`measure_fruits` does with the same flag).
 
     Returns:
         label → scale for each reference present and measurable (absent ones are left out).
@@ -432,6 +579,8 @@ def reference_focal_scales(
     if "label" not in detections.data:
         raise InputError("detections.data", "a 'label' column to find references", "none")
     labels = [str(x) for x in detections.data["label"]]
+    if register_depth and detections.masks is not None:
+        frame, _ = align_depth(frame, detections.masks, boxes_xyxy_px=detections.xyxy_px)
     base = frame.require_intrinsics()
     out: dict[str, float] = {}
     for label, diameter_mm in references.items():
@@ -444,9 +593,10 @@ def reference_focal_scales(
         one = detections[[labels.index(label)]]
         k = 1.0
         for _ in range(iterations):
-            f = measure_fruits(frame.with_intrinsics(base.with_focal_scale(k)), one, method=method)[
-                0
-            ]
+            f = measure_fruits(
+                frame.with_intrinsics(base.with_focal_scale(k)), one, method=method,
+                register_depth=False,
+            )[0]  # fmt: skip
             sizes = [d for d in (f.diameter_equatorial_mm, f.diameter_polar_mm) if d is not None]
             if not sizes:
                 break
