@@ -61,10 +61,30 @@ def test_eval_table2_json(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_eval_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     rep = json.loads(_cli(["eval", "depthsphere", "--quick", "--json"], capsys))
-    assert set(rep["methods"]) == {"paper", "paper-sphere", "improved"}
+    assert set(rep["methods"]) == {"paper", "paper-sphere", "successive", "improved"}
     t4 = rep["methods"]["paper"]["table4"]
     assert t4["fruit"]["n"] >= 1
     assert t4["leaf"]["n"] >= 1
     assert rep["dark_equals_light"] is True
     assert len(rep["methods"]["paper"]["table5"]) == 6
     assert len(rep["methods"]["paper"]["fig19"]) == 6
+
+
+def test_improved_variant_finds_seriously_occluded_fruit() -> None:
+    from dataclasses import replace
+
+    from pomona.depthsphere import PAPER_PARAMS, improved_params
+    from pomona.depthsphere.cutting import paper_cutting_depth_mm
+
+    found = {"paper": 0, "improved": 0}
+    for seed in range(4):
+        lf = render_rgbd(generate_scene("occlusion-serious", seed=seed, variety=TANGERINE))
+        assert lf.truth.masks is not None
+        assert lf.truth.data["visible_fraction"][0] <= 0.5
+        for name, base in (("paper", PAPER_PARAMS), ("improved", improved_params())):
+            p = replace(base, cutting_depth_mm=paper_cutting_depth_mm(TANGERINE))
+            dets = recognise(lf.frame.require_depth(), lf.frame.require_intrinsics(), params=p)
+            rec, n_false, _ = score_detections(dets, lf.truth.masks)
+            found[name] += int(rec[0])
+            assert n_false <= 1
+    assert found["improved"] > found["paper"]

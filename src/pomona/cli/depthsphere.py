@@ -165,6 +165,22 @@ def _show(rep: dict[str, Any]) -> None:
             rows_ob,
         )
     )
+    bins = list(rep["methods"][methods[0]].get("serious_by_visible", {}))
+    if bins:
+        rows_v = []
+        for m in methods:
+            sv = rep["methods"][m]["serious_by_visible"]
+            rows_v.append(
+                (m, *[f"{sv[b]['rate']} ({sv[b]['success']}/{sv[b]['fruits']})" for b in bins])
+            )
+        out.print(
+            table(
+                "Fig. 19 serious occlusion by visible fraction of the fruit (all varieties, light;"
+                " 000: ≤ 50 % visible, 56–75 %)",
+                ("", *[f"visible {b}" for b in bins]),
+                rows_v,
+            )
+        )
     out.print(
         kv_table(
             "ms per frame (median, in the evaluation; see `pomona bench depthsphere`)",

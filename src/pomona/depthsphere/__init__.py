@@ -24,6 +24,7 @@ from pomona.depthsphere.recognise import (
     improved_params,
     recognise,
     recognise_frame,
+    successive_params,
 )
 
 __all__ = [
@@ -39,5 +40,6 @@ __all__ = [
     "paper_cutting_depth_mm",
     "recognise",
     "recognise_frame",
+    "successive_params",
     "table2",
 ]

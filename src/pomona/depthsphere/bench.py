@@ -37,9 +37,15 @@ def _one_thread() -> Iterator[None]:
 
 def bench_recognise(*, repeats: int = 20) -> dict[str, Any]:
     """Median wall-clock and CPU (process) milliseconds per frame of the paper's method (plane
-    and sphere cuts) and the improved variant on eight synthetic close shots (F200 640×480), with
-    OpenCV on one thread (numpy's element-wise work is single-threaded)."""
-    from pomona.depthsphere.recognise import PAPER_PARAMS, improved_params, recognise
+    and sphere cuts), the earlier successive-cut variant and the improved (arc) variant on eight
+    synthetic close shots (F200 640×480), with OpenCV on one thread (numpy's element-wise work
+    is single-threaded)."""
+    from pomona.depthsphere.recognise import (
+        PAPER_PARAMS,
+        improved_params,
+        recognise,
+        successive_params,
+    )
     from pomona.synth import generate_scene, render_rgbd
 
     frames = []
@@ -49,6 +55,7 @@ def bench_recognise(*, repeats: int = 20) -> dict[str, Any]:
     methods = {
         "paper": PAPER_PARAMS,
         "paper-sphere": replace(PAPER_PARAMS, cut_mode="sphere"),
+        "successive": successive_params(),
         "improved": improved_params(),
     }
     rows = []

@@ -39,7 +39,12 @@ from numpy.typing import NDArray
 
 from pomona.core.detections import Detections
 from pomona.depthsphere.cutting import CITRUS_L_MM, PAPER_TABLE2, paper_cutting_depth_mm
-from pomona.depthsphere.recognise import DepthSphereParams, improved_params, recognise
+from pomona.depthsphere.recognise import (
+    DepthSphereParams,
+    improved_params,
+    recognise,
+    successive_params,
+)
 
 __all__ = [
     "METHODS",
@@ -91,14 +96,16 @@ def _methods() -> dict[str, DepthSphereParams]:
     return {
         "paper": paper,
         "paper-sphere": replace(paper, cut_mode="sphere"),
+        "successive": successive_params(paper),
         "improved": improved_params(paper),
     }
 
 
-METHODS: tuple[str, ...] = ("paper", "paper-sphere", "improved")
+METHODS: tuple[str, ...] = ("paper", "paper-sphere", "successive", "improved")
 """Methods run on every scene: 000 as computed (plane cuts of the z image, the default), 000 with
-true depth spheres (ray length) and the improved variant
-(:func:`~pomona.depthsphere.recognise.improved_params`)."""
+true depth spheres (ray length), the earlier improvement (every aggregate cut successively plus
+a radius prior, :func:`~pomona.depthsphere.recognise.successive_params`) and the improved
+variant with the arc test (:func:`~pomona.depthsphere.recognise.improved_params`)."""
 
 
 # =================================================================================================
@@ -296,11 +303,18 @@ def _table4(res: list[tuple[_Job, dict[str, FrameScore]]], method: str) -> dict[
     }
 
 
-def _per_fruit(scores: Iterable[FrameScore], min_visible: float = 0.0) -> dict[str, Any]:
+SERIOUS_VISIBLE_BINS: tuple[tuple[float, float], ...] = ((0.0, 0.25), (0.25, 0.33), (0.33, 0.51))
+"""Visible-fraction bins for the serious-occlusion scenes (the synthetic world draws 18–42 %
+visible; 000's "≤ 50 % of the surface" does not say how far below 50 % its fruit were)."""
+
+
+def _per_fruit(
+    scores: Iterable[FrameScore], min_visible: float = 0.0, max_visible: float = math.inf
+) -> dict[str, Any]:
     n = ok = false = 0
     for s in scores:
         for r, v in zip(s.recognised, s.visible_fraction, strict=True):
-            if v >= min_visible:
+            if min_visible <= v < max_visible:
                 n += 1
                 ok += int(r)
         false += s.n_false
@@ -376,6 +390,14 @@ def run_experiments(
             "fig19": f19,
             "on_branch": _per_fruit(ob),
             "on_branch_visible_50": _per_fruit(ob, 0.5),
+            "serious_by_visible": {
+                f"{lo:.2f}-{hi:.2f}": _per_fruit(
+                    [s for j, s in ((j, s[m]) for j, s in res) if ":serious:light" in j.key],
+                    lo,
+                    hi,
+                )
+                for lo, hi in SERIOUS_VISIBLE_BINS
+            },
             "ms_per_frame_median": round(float(np.median(times[m])), 2) if times[m] else None,
         }
     dark_same = True

@@ -41,6 +41,13 @@ from numpy.typing import NDArray
 from pomona.core.camera import CameraIntrinsics
 from pomona.core.detections import Detections
 from pomona.core.frames import RGBDFrame
+from pomona.depthsphere.arcs import (
+    ArcTest,
+    arc_features,
+    arc_passes,
+    fit_fruit_sphere,
+    see_through_fraction,
+)
 from pomona.errors import InputError, describe_array
 
 __all__ = [
@@ -63,9 +70,11 @@ __all__ = [
     "remove_thin_branches",
     "split_isolated",
     "successive_cuts",
+    "successive_params",
 ]
 
 CutMode = Literal["sphere", "plane"]
+CurveTest = Literal["eccentricity", "arc"]
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
 B = NDArray[np.bool_]
@@ -117,6 +126,29 @@ class DepthSphereParams:
         radius_range_mm: when set, a fruit whose fitted radius is outside is dropped (not in
             000; see :func:`improved_params`).
         all_successive: cut every aggregate successively, isolated ones too (not in 000).
+        curve_test: ``"eccentricity"`` (000 eq. 6, the default) or ``"arc"`` (not in 000,
+            :mod:`~pomona.depthsphere.arcs`): a curve domain passes if a circle fits its pixels
+            (after trimming outliers) over at least ``arc.min_span_deg`` and that circle is no
+            larger than a fruit of ``max_arc_radius_factor × fruit_radius_mm`` can cut (eq. 3);
+            each passing group of arcs is then verified by a sphere fit to the surface around
+            it (radius within ``sphere_radius_range × fruit_radius_mm``, RMS ≤
+            ``max_sphere_rms_mm``). A(N0) and E0 are not used in this mode.
+        arc: thresholds of the arc test.
+        max_arc_radius_factor: see ``curve_test``.
+        sphere_radius_range: see ``curve_test`` (factors of ``fruit_radius_mm``).
+        max_sphere_rms_mm: see ``curve_test``.
+        max_see_through: arc test only: the largest fraction of the fitted sphere's silhouette
+            (its inner ``see_through_shrink`` × radius disc) seen more than
+            ``see_through_tol_mm`` behind its surface
+            (:func:`~pomona.depthsphere.arcs.see_through_fraction`).
+        see_through_tol_mm: see ``max_see_through``.
+        see_through_shrink: see ``max_see_through``.
+        max_invalid_fraction: arc test only: the largest fraction of the fitted sphere's
+            silhouette (inner 90 %) without depth; a fruit facing the sensor inside the range
+            returns depth over nearly all of it, occluder shadows and holes are small, while a
+            sphere fitted to a curved isolated leaf has the empty background inside it.
+        min_arcs: arc test only: a fruit needs arcs from at least this many successive cuts
+            merged into it (concentric arcs, 000 §3.3.3's "special position relations").
     """
 
     range_m: tuple[float, float] = (0.16, 0.70)
@@ -139,6 +171,16 @@ class DepthSphereParams:
     max_circle_rms: float = 0.25
     radius_range_mm: tuple[float, float] | None = None
     all_successive: bool = False
+    curve_test: CurveTest = "eccentricity"
+    arc: ArcTest = field(default_factory=ArcTest)
+    max_arc_radius_factor: float = 1.3
+    sphere_radius_range: tuple[float, float] = (0.6, 1.6)
+    max_sphere_rms_mm: float = 2.0
+    max_see_through: float = 0.03
+    see_through_tol_mm: float = 4.0
+    see_through_shrink: float = 0.6
+    max_invalid_fraction: float = 0.3
+    min_arcs: int = 2
 
     def __post_init__(self) -> None:
         lo, hi = (float(x) for x in self.range_m)
@@ -152,6 +194,10 @@ class DepthSphereParams:
             v = float(getattr(self, name))
             if not math.isfinite(v) or v <= 0:
                 raise InputError(f"DepthSphereParams.{name}", "a number > 0", repr(v))
+        if self.curve_test not in ("eccentricity", "arc"):
+            raise InputError(
+                "DepthSphereParams.curve_test", "'eccentricity' or 'arc'", repr(self.curve_test)
+            )
         if not 0 < float(self.e0) <= 1:
             raise InputError("DepthSphereParams.e0", "0 < E0 <= 1", repr(self.e0))
 
@@ -165,9 +211,19 @@ PAPER_PARAMS = DepthSphereParams()
 
 
 def improved_params(base: DepthSphereParams = PAPER_PARAMS) -> DepthSphereParams:
-    """Changes beyond 000, measured by ``pomona eval depthsphere``: every aggregate is cut
-    successively (an isolated-looking aggregate may hide a second fruit behind the first), and a
-    curve is a fruit only if the sphere fitted around it has a citrus-sized radius (15–60 mm)."""
+    """The improved variant (beyond 000, measured by ``pomona eval depthsphere``): every
+    aggregate is cut successively (an isolated-looking aggregate may hide a fruit behind a leaf
+    or a second fruit) and the curves are tested as arcs, not by eq. 6 (``curve_test="arc"``,
+    :mod:`~pomona.depthsphere.arcs`): a partial intersection curve is accepted if it is an arc
+    of a circle a fruit of the expected size can cut, seen in at least two successive cuts, and
+    the sphere fitted around it has a fruit's radius, fits the surface and is opaque (nothing
+    seen behind it) and supported by depth over its silhouette."""
+    return replace(base, all_successive=True, curve_test="arc")
+
+
+def successive_params(base: DepthSphereParams = PAPER_PARAMS) -> DepthSphereParams:
+    """The earlier improvement, kept for comparison: every aggregate cut successively and a
+    15–60 mm radius prior on the fitted sphere, with 000's eq. 6 test unchanged."""
     return replace(base, all_successive=True, radius_range_mm=(15.0, 60.0))
 
 
@@ -333,6 +389,8 @@ class CurveDomain:
     passed: bool
     us: NDArray[np.int32] = field(repr=False)
     vs: NDArray[np.int32] = field(repr=False)
+    span_deg: float = float("nan")
+    """Angular span of the fitted circle the curve covers (arc test only)."""
 
 
 def _fit_circle(us: F64, vs: F64) -> tuple[tuple[float, float, float], float]:
@@ -357,9 +415,15 @@ def curve_domains(
     min_px: int,
     cut_radius_m: float = 0.0,
     cut_depth_mm: float = 0.0,
+    arc: ArcTest | None = None,
+    max_radius_px: float = math.inf,
 ) -> list[CurveDomain]:
     """8-connected domains of the curve pixels ``(us, vs)`` with pixel count A_N, eccentricity E
-    and whether they pass eq. 6 (:func:`double_threshold`)."""
+    and whether they pass eq. 6 (:func:`double_threshold`).
+
+    With ``arc`` the domains are tested as arcs instead (:func:`~pomona.depthsphere.arcs.
+    arc_passes`, circles up to ``max_radius_px``); a passing domain then keeps only its inlier
+    pixels, with their count as ``pixel_count``, and ``min_px``/``e0`` are not used."""
     if us.size == 0:
         return []
     u0, v0 = int(us.min()), int(vs.min())
@@ -381,6 +445,24 @@ def curve_domains(
     ecc = eccentricity_from_moments(
         suu / safe - mu * mu, svv / safe - mv * mv, suv / safe - mu * mv
     )
+    if arc is not None:
+        return _arc_domains(
+            np.asarray(lab, dtype=np.int32),
+            lu,
+            lv,
+            us,
+            vs,
+            n,
+            cnt,
+            ecc,
+            mu,
+            mv,
+            (u0, v0),
+            arc,
+            max_radius_px,
+            cut_radius_m,
+            cut_depth_mm,
+        )
     ok = double_threshold(ecc, cnt, e0=e0, min_px=min_px)
     out = []
     order = np.argsort(lab, kind="stable")
@@ -406,6 +488,66 @@ def curve_domains(
                 passed=bool(ok[k]),
                 us=du,
                 vs=dv,
+            )
+        )
+    return out
+
+
+def _arc_domains(
+    lab: NDArray[np.int32],
+    lu: NDArray[np.int32],
+    lv: NDArray[np.int32],
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    n: int,
+    cnt: F64,
+    ecc: F64,
+    mu: F64,
+    mv: F64,
+    origin: tuple[int, int],
+    arc: ArcTest,
+    max_radius_px: float,
+    cut_radius_m: float,
+    cut_depth_mm: float,
+) -> list[CurveDomain]:
+    """The arc-test branch of :func:`curve_domains` (domains under ``arc.min_px`` pixels are
+    dropped)."""
+    u0, v0 = origin
+    big = cnt >= max(arc.min_px, 6)
+    big[0] = False
+    if not big.any():
+        return []
+    keep = big[lab]
+    sl, su, sv = lab[keep].astype(np.intp), lu[keep], lv[keep]
+    feats = arc_features(
+        sl, su.astype(np.float64), sv.astype(np.float64), n, inlier_px=arc.inlier_px
+    )
+    ok = arc_passes(feats, arc, max_radius_px=max_radius_px)
+    gu, gv = us[keep], vs[keep]
+    order = np.argsort(sl, kind="stable")
+    bounds = np.searchsorted(sl[order], np.arange(n + 1))
+    out = []
+    for k in np.flatnonzero(big):
+        idx = order[bounds[k] : bounds[k + 1]]
+        if ok[k]:
+            idx = idx[feats.inlier[idx]]
+        out.append(
+            CurveDomain(
+                cut_radius_m=cut_radius_m,
+                cut_depth_mm=cut_depth_mm,
+                pixel_count=int(feats.n_inliers[k]) if ok[k] else int(cnt[k]),
+                eccentricity=float(ecc[k]),
+                centroid_px=(float(mu[k] + u0), float(mv[k] + v0)),
+                circle_px=(
+                    float(feats.center_u[k] + u0),
+                    float(feats.center_v[k] + v0),
+                    float(feats.radius_px[k]),
+                ),
+                circle_rms_px=float(feats.rms_px[k]),
+                passed=bool(ok[k]),
+                us=gu[idx],
+                vs=gv[idx],
+                span_deg=float(feats.span_deg[k]),
             )
         )
     return out
@@ -456,6 +598,9 @@ def successive_cuts(
     e0: float,
     min_px: int | Callable[[float], int],
     neighbour_max: F32 | None = None,
+    arc: ArcTest | None = None,
+    max_radius_px: Callable[[float], float] | None = None,
+    keep_failed: bool = True,
 ) -> list[CurveDomain]:
     """Cut an aggregate's points with depth spheres of radius ``R_A + L``, ``R_A + L + step`` …
     up to ``R_A + max_depth`` (000 §3.3.3, Fig. 7c) and return every curve domain. With a single
@@ -463,7 +608,9 @@ def successive_cuts(
 
     The curve of a cut is the one-pixel contour (:func:`contour_pixels`) when ``neighbour_max``
     is given, else the band ``|D − R_C| ≤ width / 2`` (:func:`cut_band`). ``min_px`` is A(N0),
-    a number or a function of the cut's depth-sphere radius R_C (metres)."""
+    a number or a function of the cut's depth-sphere radius R_C (metres). With ``arc`` the
+    domains get the arc test (:func:`curve_domains`), circles up to ``max_radius_px(R_C)``;
+    ``keep_failed=False`` then returns only the passing domains (faster)."""
     out: list[CurveDomain] = []
     n_cuts = max(math.floor((max_depth_m - first_depth_m) / step_m + 1e-9) + 1, 1)
     d_max = float(distance.max())
@@ -484,6 +631,17 @@ def successive_cuts(
         order = np.argsort(ks, kind="stable")
         pix, ks = pix[order], ks[order]
         bounds = np.searchsorted(ks, np.arange(n_cuts + 1))
+        if arc is not None:
+            cuts = [
+                (
+                    base + k * step_m,
+                    (first_depth_m + k * step_m) * 1000,
+                    pix[bounds[k] : bounds[k + 1]],
+                )
+                for k in range(n_cuts)
+                if bounds[k + 1] - bounds[k] >= arc.min_px
+            ]
+            return _arc_domains_batch(us, vs, cuts, arc, max_radius_px, keep_failed=keep_failed)
         for k in range(n_cuts):
             part = pix[bounds[k] : bounds[k + 1]]
             if part.size == 0:
@@ -500,6 +658,8 @@ def successive_cuts(
                     min_px=a_min,
                     cut_radius_m=rc,
                     cut_depth_mm=(first_depth_m + k * step_m) * 1000,
+                    arc=arc,
+                    max_radius_px=math.inf if max_radius_px is None else max_radius_px(rc),
                 )
             )
         return out
@@ -523,8 +683,96 @@ def successive_cuts(
                 min_px=a_min,
                 cut_radius_m=rc,
                 cut_depth_mm=(first_depth_m + k * step_m) * 1000,
+                arc=arc,
+                max_radius_px=math.inf if max_radius_px is None else max_radius_px(rc),
             )
         )
+    return out
+
+
+def _arc_domains_batch(
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    cuts: list[tuple[float, float, NDArray[np.intp]]],
+    arc: ArcTest,
+    max_radius_px: Callable[[float], float] | None,
+    *,
+    keep_failed: bool = True,
+) -> list[CurveDomain]:
+    """:func:`curve_domains` with the arc test for many cuts at once: the 8-connected domains of
+    each cut ``(R_C, L_mm, pixel indices)`` are labelled per cut, and the arc features of all of
+    them computed in one vectorised pass (same result as cut by cut)."""
+    labs, pixs, cut_of = [], [], []
+    offset = 0
+    for ci, (_rc, _l, part) in enumerate(cuts):
+        pu, pv = us[part], vs[part]
+        u0, v0 = int(pu.min()), int(pv.min())
+        img = np.zeros((int(pv.max()) - v0 + 1, int(pu.max()) - u0 + 1), dtype=np.uint8)
+        img[pv - v0, pu - u0] = 1
+        n, lab_img = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
+        labs.append(np.asarray(lab_img[pv - v0, pu - u0], dtype=np.int64) + offset - 1)
+        pixs.append(part)
+        cut_of.append(np.full(n - 1, ci, dtype=np.int64))
+        offset += n - 1
+    if offset == 0:
+        return []
+    glab = np.concatenate(labs)
+    gpix = np.concatenate(pixs)
+    gcut = np.concatenate(cut_of)
+    cnt = np.bincount(glab, minlength=offset)
+    big = cnt >= max(arc.min_px, 6)
+    if not big.any():
+        return []
+    remap = np.cumsum(big) - 1
+    keep = big[glab]
+    lab = remap[glab[keep]].astype(np.intp)
+    pix = gpix[keep]
+    m = int(big.sum())
+    label_cut = gcut[big]
+    fu = us[pix].astype(np.float64)
+    fv = vs[pix].astype(np.float64)
+    c = np.bincount(lab, minlength=m).astype(np.float64)
+    mu = np.bincount(lab, fu, m) / c
+    mv = np.bincount(lab, fv, m) / c
+    du, dv = fu - mu[lab], fv - mv[lab]
+    ecc = eccentricity_from_moments(
+        np.bincount(lab, du * du, m) / c,
+        np.bincount(lab, dv * dv, m) / c,
+        np.bincount(lab, du * dv, m) / c,
+    )
+    feats = arc_features(lab, fu, fv, m, inlier_px=arc.inlier_px)
+    rmax = np.array(
+        [math.inf if max_radius_px is None else max_radius_px(cuts[k][0]) for k in label_cut]
+    )
+    ok = arc_passes(feats, arc, max_radius_px=rmax)
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(m + 1))
+    out = []
+    for k in range(m) if keep_failed else np.flatnonzero(ok):
+        idx = order[bounds[k] : bounds[k + 1]]
+        if ok[k]:
+            idx = idx[feats.inlier[idx]]
+        rc, l_mm, _ = cuts[int(label_cut[k])]
+        out.append(
+            CurveDomain(
+                cut_radius_m=rc,
+                cut_depth_mm=l_mm,
+                pixel_count=int(feats.n_inliers[k]) if ok[k] else int(c[k]),
+                eccentricity=float(ecc[k]),
+                centroid_px=(float(mu[k]), float(mv[k])),
+                circle_px=(
+                    float(feats.center_u[k]),
+                    float(feats.center_v[k]),
+                    float(feats.radius_px[k]),
+                ),
+                circle_rms_px=float(feats.rms_px[k]),
+                passed=bool(ok[k]),
+                us=us[pix[idx]],
+                vs=vs[pix[idx]],
+                span_deg=float(feats.span_deg[k]),
+            )
+        )
+    out.sort(key=lambda d: d.cut_depth_mm)
     return out
 
 
@@ -626,6 +874,79 @@ def _fruit_from_group(
         radius_px=float(intr.fx * radius / max(z, 1e-6)),
         center_m=centre,
         radius_mm=radius * 1000,
+        eccentricity=min(g.eccentricity for g in group),
+        curve_px=sum(g.pixel_count for g in group),
+        n_curves=len(group),
+        cut_depth_mm=best.cut_depth_mm,
+        aggregate=aggregate,
+    )
+
+
+def _fruit_from_arcs(
+    group: list[CurveDomain],
+    pts: F64,
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    intr: CameraIntrinsics,
+    aggregate: int,
+    p: DepthSphereParams,
+    depth: F32,
+) -> _Fruit | None:
+    """The arc test's fruit: a sphere fitted to the surface around the group's largest arc
+    (:func:`~pomona.depthsphere.arcs.fit_fruit_sphere`) must have a fruit's radius and fit."""
+    if len(group) < p.min_arcs:
+        return None
+    best = max(group, key=lambda d: d.circle_px[2])
+    expected = p.fruit_radius_mm / 1000
+    z_cut = best.cut_radius_m
+    if p.cut_mode == "sphere":  # the circle's plane lies a little in front of R_C
+        z_cut = best.cut_radius_m / float(
+            np.hypot(
+                1.0,
+                np.hypot(
+                    (best.circle_px[0] - intr.cx) / intr.fx, (best.circle_px[1] - intr.cy) / intr.fy
+                ),
+            )
+        )
+    fit = fit_fruit_sphere(
+        pts,
+        us,
+        vs,
+        circle_px=best.circle_px,
+        cut_z_m=z_cut,
+        expected_radius_m=expected,
+        intrinsics=intr,
+    )
+    if fit is None:
+        return None
+    lo, hi = p.sphere_radius_range
+    if not (lo * expected <= fit.radius_m <= hi * expected):
+        return None
+    if fit.rms_m * 1000 > p.max_sphere_rms_mm:
+        return None
+    st = see_through_fraction(
+        depth,
+        intr,
+        fit.center_m,
+        fit.radius_m,
+        shrink=p.see_through_shrink,
+        tol_m=p.see_through_tol_mm / 1000,
+    )
+    if st > p.max_see_through:
+        return None
+    empty = see_through_fraction(
+        depth, intr, fit.center_m, fit.radius_m, shrink=0.9, tol_m=math.inf, count_invalid=True
+    )
+    if empty > p.max_invalid_fraction:
+        return None
+    c = fit.center_m
+    z = float(c[2])
+    return _Fruit(
+        mask_idx=fit.inliers,
+        center_px=(float(intr.fx * c[0] / z + intr.cx), float(intr.fy * c[1] / z + intr.cy)),
+        radius_px=float(intr.fx * fit.radius_m / z),
+        center_m=c,
+        radius_mm=fit.radius_m * 1000,
         eccentricity=min(g.eccentricity for g in group),
         curve_px=sum(g.pixel_count for g in group),
         n_curves=len(group),
@@ -761,6 +1082,12 @@ def recognise(
     cut_l = p.cutting_depth_mm / 1000
     width = p.curve_width_mm / 1000
     step = p.step_mm / 1000
+    arc_mode = p.curve_test == "arc"
+    r_max_m = p.max_arc_radius_factor * p.fruit_radius_mm / 1000
+
+    def max_radius_px(rc_m: float) -> float:
+        return r_max_m * intrinsics.fx / rc_m
+
     for a in range(n_agg):
         lab_id = int(keep[a])
         x0, y0, bw, bh = (int(x) for x in stats[lab_id, :4])
@@ -782,8 +1109,11 @@ def recognise(
             width_m=width,
             max_depth_m=cut_l if single else max(p.max_cut_depth_mm / 1000, cut_l),
             e0=p.e0,
-            min_px=a_rule,
+            min_px=p.arc.min_px if arc_mode else a_rule,
             neighbour_max=None if nmax_img is None else nmax_img[vs, us],
+            arc=p.arc if arc_mode else None,
+            max_radius_px=max_radius_px,
+            keep_failed=debug,
         )
         n_before = len(fruits)
         groups = _merge(domains, p.merge_fraction, p.max_circle_rms)
@@ -797,7 +1127,10 @@ def recognise(
                 ]
             )
             for g in groups:
-                f = _fruit_from_group(g, pts, dist, us, vs, intrinsics, a + 1)
+                if arc_mode:
+                    f = _fruit_from_arcs(g, pts, us, vs, intrinsics, a + 1, p, depth)
+                else:
+                    f = _fruit_from_group(g, pts, dist, us, vs, intrinsics, a + 1)
                 if f is None:
                     continue
                 if p.radius_range_mm is not None and not (

@@ -2,7 +2,8 @@
 
 ``depthsphere`` finds fruit in a depth-only close shot (000 §3) and puts them into
 ``state.detections``; a following ``measure`` stage sizes them. Params: ``variant`` (``"paper"``:
-000's defaults, ``"improved"``: :func:`~pomona.depthsphere.improved_params`) and any
+000's defaults, ``"improved"``: :func:`~pomona.depthsphere.improved_params`, the arc test,
+``"successive"``: :func:`~pomona.depthsphere.recognise.successive_params`) and any
 :class:`~pomona.depthsphere.DepthSphereParams` field, e.g. ``cut_mode: sphere``.
 """
 
@@ -11,7 +12,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Literal
 
-from pomona.depthsphere.recognise import PAPER_PARAMS, improved_params, recognise_frame
+from pomona.depthsphere.recognise import (
+    PAPER_PARAMS,
+    improved_params,
+    recognise_frame,
+    successive_params,
+)
 from pomona.errors import InputError
 from pomona.pipeline import FrameState, register_stage
 
@@ -22,11 +28,21 @@ from pomona.pipeline import FrameState, register_stage
     description="000 depth-sphere cutting: fruit from a close-shot depth image alone",
 )
 def _depthsphere(
-    state: FrameState, *, variant: Literal["paper", "improved"] = "paper", **overrides: Any
+    state: FrameState,
+    *,
+    variant: Literal["paper", "improved", "successive"] = "paper",
+    **overrides: Any,
 ) -> FrameState:
-    if variant not in ("paper", "improved"):
-        raise InputError("depthsphere variant", "'paper' or 'improved'", repr(variant))
-    params = PAPER_PARAMS if variant == "paper" else improved_params()
+    variants = {
+        "paper": PAPER_PARAMS,
+        "improved": improved_params(),
+        "successive": successive_params(),
+    }
+    if variant not in variants:
+        raise InputError(
+            "depthsphere variant", "'paper', 'improved' or 'successive'", repr(variant)
+        )
+    params = variants[variant]
     fields = {f.name for f in dataclasses.fields(params)}
     unknown = sorted(set(overrides) - fields)
     if unknown:
