@@ -15,6 +15,24 @@ def _pct(v: Any) -> Any:
     return None if v is None else round(float(v), 2)
 
 
+_SHORT = (
+    ("proposed", "A1"),
+    ("+subpixel", "+sub"),
+    ("+masked-ncc", "+mncc"),
+    ("+masked", "+mref"),
+    ("+pyramid", "+pyr"),
+    ("+sphere", "+sph"),
+    ("+blur3", "+b3"),
+)
+
+
+def _short(name: str) -> str:
+    """A column label: ``proposed+subpixel+sphere`` → ``A1+sub+sph`` (legend under the tables)."""
+    for a, b in _SHORT:
+        name = name.replace(a, b)
+    return name
+
+
 def _show_eval(r: dict[str, Any]) -> None:
     out.print(kv_table("eval stereo", {k: r[k] for k in ("seed", "quick", "detector", "n_scenes")}))
     methods = list(r["table2"])
@@ -33,19 +51,37 @@ def _show_eval(r: dict[str, Any]) -> None:
             cells.append(f"{row['n_matched']}/{row['n_targets']} ({_pct(row['success_pct'])})")
         rows.append(cells)
     out.print(
-        table("Table 2: matching success %", ["cond", "paper pro", "paper pre", *methods], rows)
+        table(
+            "Table 2: matching success %",
+            ["cond", "paper pro", "paper pre", *map(_short, methods)],
+            rows,
+        )
     )
     for kind in ("feature_point", "fruit_centre"):
         frows = []
         bins = r["fig9"][methods[0]][kind]["rows"]
         for b, _ in enumerate(bins):
-            cells = [f"{bins[b]['lo_m']:.2f}-{bins[b]['hi_m']:.2f}"]
+            cells = [f"{0.5 * (bins[b]['lo_m'] + bins[b]['hi_m']):.1f}"]
             for m in r["fig9"]:
                 x = r["fig9"][m][kind]["rows"][b]
                 mae = x["mean_abs_range_error_mm"]
                 cells.append(f"{x['n']}: {mae:.1f}" if mae is not None else "–")
             frows.append(cells)
-        out.print(table(f"Fig. 9 ({kind}): n: mean |range error| mm", ["z m", *r["fig9"]], frows))
+        out.print(
+            table(
+                f"Fig. 9 ({kind}): n: mean |range error| mm",
+                ["z m", *map(_short, r["fig9"])],
+                frows,
+            )
+        )
+    out.print(
+        "A1 = Algorithm 1 (002's proposed method), +sub sub-pixel parabola, +lr left–right "
+        "check, +pyr coarse-to-fine, +mref masked ±6 px refinement, +mncc masked NCC over the "
+        "range, +sph sphere-model centre, +t0.2 NCC threshold 0.2, +b3 σ = 3 px prefilter; Fig. 9 "
+        "uses "
+        f"{r['fig9_targets']['per_step']} random targets per 100 mm step "
+        f"(per bin: {r['fig9_targets']['per_bin']})"
+    )
     t = r["timing"]
     out.print(
         table(

@@ -16,21 +16,38 @@ from pomona.stereo.localise import (
     run_stereo_batch,
 )
 from pomona.stereo.match import MATCH_STATUS, MatchOutcome, match_labels
-from pomona.stereo.ncc import ncc_brute_force, ncc_row_scores, search_row
+from pomona.stereo.ncc import (
+    masked_ncc_brute_force,
+    masked_ncc_row_scores,
+    ncc_brute_force,
+    ncc_row_scores,
+    search_row,
+)
 from pomona.stereo.params import StereoParams
+from pomona.stereo.sphere import (
+    SphereFit,
+    fruit_circle_px,
+    sphere_disparity_gain,
+    sphere_ncc_scores,
+    sphere_refine,
+)
 from pomona.stereo.zoom import ZoomResult, box_pixels, window_zoom
 
 __all__ = [
     "MATCH_STATUS",
     "Detector",
     "MatchOutcome",
+    "SphereFit",
     "StereoBatchItem",
     "StereoParams",
     "ZoomResult",
     "box_pixels",
     "colour_detector",
+    "fruit_circle_px",
     "localise_pair",
     "localise_rectified",
+    "masked_ncc_brute_force",
+    "masked_ncc_row_scores",
     "match_labels",
     "ncc_brute_force",
     "ncc_row_scores",
@@ -38,5 +55,8 @@ __all__ = [
     "pairs_from_folder",
     "run_stereo_batch",
     "search_row",
+    "sphere_disparity_gain",
+    "sphere_ncc_scores",
+    "sphere_refine",
     "window_zoom",
 ]

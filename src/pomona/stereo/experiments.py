@@ -41,17 +41,43 @@ PAPER_TABLE2: dict[str, tuple[int, float, float]] = {
 }
 """002 Table 2: condition → (pairs, proposed %, previous %)."""
 
+PAPER_PARAMS = StereoParams(
+    template="zoom",
+    ncc_threshold=0.5,
+    subpixel=False,
+    lr_check=False,
+    masked_refine=False,
+    masked_ncc=False,
+    centre_model="offset",
+    surface_to_centre=0.0,
+    pyramid=False,
+)
+"""002's proposed method as printed, every pomona addition off (whatever the defaults are)."""
+
+_SUB = PAPER_PARAMS.replace(subpixel=True)
 METHODS: dict[str, StereoParams] = {
-    "previous": StereoParams(template="box", subpixel=False, lr_check=False),
-    "proposed": StereoParams(subpixel=False, lr_check=False),
-    "proposed+subpixel": StereoParams(subpixel=True, lr_check=False),
-    "proposed+subpixel+lr": StereoParams(subpixel=True, lr_check=True),
-    "proposed+subpixel+pyramid": StereoParams(subpixel=True, lr_check=False, pyramid=True),
-    "proposed+subpixel+lr+pyramid": StereoParams(subpixel=True, lr_check=True, pyramid=True),
-    "proposed+subpixel+masked": StereoParams(subpixel=True, lr_check=False, masked_refine=True),
+    "previous": PAPER_PARAMS.replace(template="box"),
+    "proposed": PAPER_PARAMS,
+    "proposed+subpixel": _SUB,
+    "proposed+subpixel+lr": _SUB.replace(lr_check=True),
+    "proposed+subpixel+pyramid": _SUB.replace(pyramid=True),
+    "proposed+subpixel+masked": _SUB.replace(masked_refine=True),
+    "proposed+subpixel+masked-ncc": _SUB.replace(masked_ncc=True),
+    "proposed+subpixel+sphere": _SUB.replace(centre_model="sphere"),
+    "proposed+subpixel+sphere+pyramid": _SUB.replace(centre_model="sphere", pyramid=True),
+    "proposed+subpixel+masked-ncc+sphere": _SUB.replace(masked_ncc=True, centre_model="sphere"),
+    "proposed+subpixel+sphere+t0.2": _SUB.replace(centre_model="sphere", ncc_threshold=0.2),
+    "proposed+subpixel+sphere+blur3": _SUB.replace(centre_model="sphere", prefilter_sigma_px=3.0),
 }
-"""The compared methods: 002's previous method (raw box template), Algorithm 1 as printed, and
-the two measured improvements."""
+"""The compared methods: 002's previous method (raw box template), Algorithm 1 as printed
+(``proposed``: integer disparity, the feature point as the fruit's position), and the measured
+variants: sub-pixel parabola, left–right check, coarse-to-fine pyramid, eq. 1 restricted to the
+fruit mask (``masked``: ±6 px refinement; ``masked-ncc``: over the whole range), the sphere
+model of the fruit centre (``sphere``), a lower NCC threshold (``t0.2``) and a Gaussian prefilter
+of σ = 3 px before the search (``blur3``)."""
+
+FIG9_TARGETS_PER_STEP = 15
+"""002 §III-C: "15 random targets per 100 mm from 300 mm to 1600 mm"."""
 
 
 def _scene_job(job: tuple[int, str, float | None, int | None, float, float]) -> dict[str, Any]:
@@ -137,6 +163,39 @@ def _arr(rows: list[list[float]]) -> NDArray[np.float64]:
     return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
+def _true_z(r: dict[str, Any]) -> NDArray[np.float64]:
+    return _arr(r["truth_center_m"])[:, 2]
+
+
+def _fig9_sample(results: list[dict[str, Any]], seed: int) -> list[NDArray[np.bool_]]:
+    """Per scene, which targets Fig. 9 uses: in every 100 mm bin of true z, 15 targets drawn at
+    random (seeded; all when fewer), the same for every method, before matching (002 §III-C)."""
+    rng = np.random.default_rng(seed)
+    edges = np.asarray(FIG9_BIN_EDGES_M)
+    chosen = [np.zeros(len(r["target"]), dtype=bool) for r in results]
+    pool: dict[int, list[tuple[int, int]]] = {}
+    for s, r in enumerate(results):
+        z = _true_z(r)
+        for i in np.flatnonzero(np.array(r["target"], dtype=bool)):
+            b = int(np.searchsorted(edges, z[i], side="right")) - 1
+            if 0 <= b < edges.size - 1:
+                pool.setdefault(b, []).append((s, int(i)))
+    for b in sorted(pool):
+        items = pool[b]
+        take = rng.permutation(len(items))[:FIG9_TARGETS_PER_STEP]
+        for k in take.tolist():
+            s, i = items[k]
+            chosen[s][i] = True
+    return chosen
+
+
+def _fig9_counts(results: list[dict[str, Any]], pick: list[NDArray[np.bool_]]) -> list[int]:
+    edges = np.asarray(FIG9_BIN_EDGES_M)
+    z = np.concatenate([_true_z(r)[c] for r, c in zip(results, pick, strict=True)])
+    counts, _ = np.histogram(z, bins=edges)
+    return [int(c) for c in counts]
+
+
 def bench_stereo(seed: int, scale: float, pad: float, repeats: int) -> dict[str, Any]:
     """ms per pair on one thread for ~20 fruit: matching + triangulation, and SGBM."""
     from pomona.synth import generate_scene, render_stereo
@@ -183,6 +242,7 @@ def run_stereo_eval(
     scenes_per_condition: int | None = None,
     workers: int | None = None,
     box_pad_frac: float = 0.1,
+    fig9_scenes_per_step: int | None = None,
 ) -> dict[str, Any]:
     """Table 2, Fig. 9 and the timing in one JSON-able dict (see the module docstring).
 
@@ -198,8 +258,17 @@ def run_stereo_eval(
         for k in range(per)
     ]
     steps = [0.3, 0.7, 1.1, 1.5] if quick else [round(0.3 + 0.1 * i, 1) for i in range(14)]
+    f9_per = fig9_scenes_per_step if fig9_scenes_per_step is not None else (1 if quick else 2)
     jobs_f9 = [
-        (seed * 1000 + 500 + i, codes[i % 6], max(0.2, d - 0.15), 10, scale, box_pad_frac)
+        (
+            seed * 1000 + 500 + 20 * r + i,
+            codes[(i + r) % 6],
+            max(0.2, d - 0.15),
+            10 + 2 * r,
+            scale,
+            box_pad_frac,
+        )
+        for r in range(f9_per)
         for i, d in enumerate(steps)
     ]
     t0 = time.perf_counter()
@@ -215,12 +284,13 @@ def run_stereo_eval(
             n0, m0 = counts.get(r["condition"], (0, 0))
             counts[r["condition"]] = (n0 + int(tgt.sum()), m0 + int(ok.sum()))
         table2[name] = stereo_match_rates(counts).to_dict()
+    pick = _fig9_sample(results, seed)
     fig9: dict[str, Any] = {}
     for name in (*METHODS, "sgbm"):
         est_f, tru_f, est_c, tru_c = [], [], [], []
-        for r in results:
+        for r, chosen in zip(results, pick, strict=True):
             m = r["methods"][name]
-            ok = np.array(m["correct"], dtype=bool) & np.array(r["target"], dtype=bool)
+            ok = np.array(m["correct"], dtype=bool) & chosen
             est_f.append(_arr(m["feature_m"])[ok])
             tru_f.append(_arr(m["feature_truth_m"])[ok])
             est_c.append(_arr(m["center_m"])[ok])
@@ -239,6 +309,11 @@ def run_stereo_eval(
         "resolution_scale": scale,
         "detector": f"ground-truth visible masks, boxes padded {box_pad_frac:.0%}",
         "n_scenes": len(results),
+        "fig9_targets": {
+            "per_step": FIG9_TARGETS_PER_STEP,
+            "chosen": int(sum(int(c.sum()) for c in pick)),
+            "per_bin": _fig9_counts(results, pick),
+        },
         "render_s": render_s,
         "paper_table2": {
             k: {"pairs": v[0], "proposed_pct": v[1], "previous_pct": v[2]}

@@ -30,6 +30,7 @@ from pomona.errors import InputError, PomonaError
 from pomona.stereo.detect import Detector, colour_detector
 from pomona.stereo.match import MatchOutcome, match_labels
 from pomona.stereo.params import StereoParams
+from pomona.stereo.sphere import SphereFit, fruit_circle_px, sphere_refine
 from pomona.stereo.zoom import box_pixels, window_zoom
 
 __all__ = [
@@ -98,7 +99,8 @@ def localise_pair(
         A :class:`SceneResult`: one :class:`Fruit` per left detection (``fruit_id`` = its
         index), ``center_m`` in the left camera frame, unmatched fruit with ``center_m=None`` and
         the flag ``"unmatched"``; ``detections`` carries the data columns ``disparity_px``,
-        ``ncc``, ``match_status``, ``label_xyxy_px``, ``zoom_branch``, ``feature_m``.
+        ``ncc``, ``match_status``, ``label_xyxy_px``, ``zoom_branch``, ``feature_m`` and
+        ``centre_ncc`` (the sphere model's NCC, ``centre_model="sphere"``; NaN otherwise).
 
     Raises:
         InputError: not a StereoFrame, a frame marked rectified whose rig is not, detections
@@ -171,6 +173,9 @@ def localise_pair(
         label_xyxy_px=result.labels_xyxy_px,
         zoom_branch=np.array(result.branch, dtype=str).reshape(-1),
         feature_m=feature,
+        centre_ncc=result.centre_score
+        if result.centre_score is not None
+        else np.full(len(left_det), np.nan),
     )
     return SceneResult(
         frame_id=frame.frame_id,
@@ -194,6 +199,7 @@ class RectifiedLocalisation:
     feature_m: NDArray[np.float64]
     centers_m: NDArray[np.float64]
     timings_ms: dict[str, float]
+    centre_score: NDArray[np.float64] | None = None
 
 
 def localise_rectified(
@@ -230,9 +236,14 @@ def localise_rectified(
         branch = ("box",) * n
     t1 = time.perf_counter()
     windows = box_pixels(labels, shape)
+    ml, mr = left_grey, right_grey
+    if params.prefilter_sigma_px > 0:  # smoothing for the search only (sensor noise)
+        sig = float(params.prefilter_sigma_px)
+        ml = np.asarray(cv2.GaussianBlur(left_grey, (0, 0), sig), dtype=np.uint8)
+        mr = np.asarray(cv2.GaussianBlur(right_grey, (0, 0), sig), dtype=np.uint8)
     match = match_labels(
-        left_grey,
-        right_grey,
+        ml,
+        mr,
         windows,
         focal_px=rig.left.fx,
         baseline_m=rig.baseline_m,
@@ -249,12 +260,7 @@ def localise_rectified(
         else np.zeros((0, 2))
     )
     feature = triangulate_rectified(uv, match.disparity_px, rig) if n else np.zeros((0, 3))
-    boxes = np.asarray(left.xyxy_px).reshape(-1, 4)
-    size_px = np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
-    radius_m = 0.5 * size_px * feature[:, 2] / rig.left.fx
-    norm = np.linalg.norm(feature, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        centres = feature * (1.0 + params.centre_offset_radii * radius_m / norm)[:, None]
+    centres, centre_score = _centres(left_grey, right_grey, rig, left, match, feature, params)
     t3 = time.perf_counter()
     return RectifiedLocalisation(
         labels_xyxy_px=labels,
@@ -262,12 +268,68 @@ def localise_rectified(
         match=match,
         feature_m=feature,
         centers_m=centres,
+        centre_score=centre_score,
         timings_ms={
             "zoom": 1e3 * (t1 - t0),
             "match": 1e3 * (t2 - t1),
             "triangulate": 1e3 * (t3 - t2),
         },
     )
+
+
+def _centres(
+    left_grey: NDArray[np.uint8],
+    right_grey: NDArray[np.uint8],
+    rig: StereoRig,
+    left: Detections,
+    match: MatchOutcome,
+    feature: NDArray[np.float64],
+    params: StereoParams,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Fruit centres (N, 3) from the feature points: ``centre_model="offset"`` moves each
+    ``surface_to_centre`` radii along its ray (radius: the mask's enclosing circle, else half
+    the box's longer side, at the feature's depth); ``"sphere"`` re-matches the fruit's mask by
+    the sphere model (:func:`pomona.stereo.sphere.sphere_refine`) and triangulates the circle
+    centre at the centre disparity (the offset model where that fails or there is no mask).
+    Also returns the sphere model's NCC per fruit (NaN where it was not fitted)."""
+    n = len(left)
+    shape = (int(left_grey.shape[0]), int(left_grey.shape[1]))
+    boxes = np.asarray(left.xyxy_px).reshape(-1, 4)
+    px = box_pixels(boxes, shape)
+    radius_px = 0.5 * np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
+    fits: list[SphereFit | None] = [None] * n
+    if left.masks is not None:
+        for i in range(n):
+            c0, r0, c1, r1 = (int(v) for v in px[i])
+            win = left.masks[i, r0 : r1 + 1, c0 : c1 + 1]
+            if not win.any():
+                continue
+            if params.centre_model == "sphere" and np.isfinite(match.disparity_px[i]):
+                fit = sphere_refine(
+                    left_grey,
+                    right_grey,
+                    win,
+                    (c0, r0),
+                    float(match.disparity_px[i]),
+                    focal_px=rig.left.fx,
+                    depth_ratios=(params.sphere_depth_ratio,),
+                )
+                fits[i] = fit
+                radius_px[i] = fit.radius_px if np.isfinite(fit.radius_px) else radius_px[i]
+            else:
+                radius_px[i] = fruit_circle_px(win)[2]
+    radius_m = radius_px * feature[:, 2] / rig.left.fx
+    norm = np.linalg.norm(feature, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centres = feature * (1.0 + params.centre_offset_radii * radius_m / norm)[:, None]
+    score = np.full(n, np.nan)
+    for i, maybe in enumerate(fits):
+        if maybe is not None and np.isfinite(maybe.d_centre_px) and maybe.d_centre_px > 0:
+            centres[i] = triangulate_rectified(
+                np.array([[maybe.u_px, maybe.v_px]]), np.array([maybe.d_centre_px]), rig
+            )[0]
+            score[i] = maybe.score
+    return centres, score
 
 
 # -- batches --------------------------------------------------------------------------------------

@@ -119,6 +119,7 @@ def _search(
     params: StereoParams,
     pyramid: dict[int, tuple[NDArray[np.uint8], NDArray[np.uint8]]],
     sign: int = 1,
+    mask: NDArray[np.bool_] | None = None,
 ) -> RowSearch:
     """Eq. 1 over the whole allowed range, or coarse-to-fine (``params.pyramid``): the best
     disparity on a 2^k-downsampled pair, refined over ±(2^k + 2) px at full resolution."""
@@ -138,6 +139,7 @@ def _search(
             sign=sign,
             allowed=allowed,
             subpixel=params.subpixel,
+            mask=mask,
         )
     s = 2**k
     # the pyramid is cached for (left, right) of the pair; sign −1 searches right → left
@@ -157,6 +159,10 @@ def _search(
         hi_idx = np.clip(idx + s // 2, 0, allowed.size - 1)
         csum = np.concatenate([[0], np.cumsum(allowed)])
         allowed_k = (csum[hi_idx + 1] - csum[lo_idx]) > 0
+    mask_k = None
+    if mask is not None:  # the template's mask at level k (area-averaged, majority)
+        small = cv2.resize(mask.astype(np.float32), (twk, thk), interpolation=cv2.INTER_AREA)
+        mask_k = np.asarray(small, dtype=np.float32) >= 0.5
     coarse = search_row(
         lk,
         rk,
@@ -166,6 +172,7 @@ def _search(
         sign=sign,
         allowed=allowed_k,
         subpixel=False,
+        mask=mask_k,
     )
     if not math.isfinite(coarse.disparity_px):
         return coarse
@@ -186,6 +193,7 @@ def _search(
         sign=sign,
         allowed=sub_allowed,
         subpixel=params.subpixel,
+        mask=mask,
     )
 
 
@@ -288,6 +296,9 @@ def match_labels(
             allowed = _allowed(uc - ds, vc, rboxes, params.right_box_tol_px)
             if allowed is None:
                 continue
+        tmask = None
+        if params.masked_ncc and masks is not None:
+            tmask = np.ascontiguousarray(masks[i, r0 : r1 + 1, c0 : c1 + 1])
         res = _search(
             left_grey,
             right_grey,
@@ -297,6 +308,7 @@ def match_labels(
             allowed=allowed,
             params=params,
             pyramid=pyramid,
+            mask=tmask,
         )
         if not math.isfinite(res.disparity_px):
             continue

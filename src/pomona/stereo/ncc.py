@@ -20,6 +20,8 @@ from pomona.errors import InputError, describe_array
 
 __all__ = [
     "RowSearch",
+    "masked_ncc_brute_force",
+    "masked_ncc_row_scores",
     "ncc_brute_force",
     "ncc_row_scores",
     "parabola_offset",
@@ -65,6 +67,74 @@ def ncc_row_scores(
     return scores
 
 
+def masked_ncc_brute_force(template: ArrayLike, window: ArrayLike, mask: ArrayLike) -> float:
+    """002 eq. 1 restricted to the pixels where ``mask`` is true (not in 002): both means and all
+    three sums run over the masked pixels only. NaN if either side is flat there."""
+    m = np.asarray(mask, dtype=bool)
+    t = np.asarray(template, dtype=np.float64)
+    w = np.asarray(window, dtype=np.float64)
+    if t.shape != w.shape or m.shape != t.shape:
+        raise InputError("window/mask", f"shape {t.shape} like the template", describe_array(w))
+    return ncc_brute_force(t[m], w[m])
+
+
+MIN_MASK_PX = 16
+"""Fewest mask pixels :func:`masked_ncc_row_scores` scores (fewer: every position scores −1)."""
+
+
+def masked_ncc_row_scores(
+    template: NDArray[np.uint8] | NDArray[np.float32],
+    mask: NDArray[np.bool_],
+    band: NDArray[np.uint8] | NDArray[np.float32],
+) -> NDArray[np.float32]:
+    """Masked eq. 1 (:func:`masked_ncc_brute_force`) at every horizontal position of
+    ``template`` (h, w) in ``band`` (h, W ≥ w).
+
+    With ``n = Σ m``, ``t' = m·(T − mean_m T)`` (so ``Σ t' = 0``) and the window ``B_k``:
+
+        NCC_m(k) = Σ t'·B_k / ( ‖t'‖ · sqrt(Σ m·B_k² − (Σ m·B_k)² / n) )
+
+    — three correlations (``cv2.matchTemplate(TM_CCORR)``: ``t'``, ``m`` against ``B`` and
+    ``m`` against ``B²``), so its cost is that of three unmasked searches. The band is shifted
+    by its mean first (NCC is offset-invariant) to keep float32 sums exact enough.
+
+    Returns:
+        (W − w + 1,) float32 scores; −1 for positions whose masked window is flat and everywhere
+        when the masked template is flat or has fewer than :data:`MIN_MASK_PX` pixels.
+    """
+    m = np.asarray(mask, dtype=bool)
+    if template.ndim != 2 or band.ndim != 2 or template.shape[0] != band.shape[0]:
+        raise InputError(
+            "band", f"a 2-D band of the template's height {template.shape[0]}", describe_array(band)
+        )
+    if m.shape != template.shape:
+        raise InputError("mask", f"shape {template.shape} like the template", describe_array(m))
+    if band.shape[1] < template.shape[1]:
+        raise InputError("band", f"at least {template.shape[1]} columns", describe_array(band))
+    n_pos = band.shape[1] - template.shape[1] + 1
+    n = int(m.sum())
+    if n < MIN_MASK_PX:
+        return np.full(n_pos, -1.0, dtype=np.float32)
+    t = template.astype(np.float32)
+    tz = np.where(m, t - float(t[m].mean()), 0.0).astype(np.float32)
+    t_norm = float(np.sqrt(np.sum(tz.astype(np.float64) ** 2)))
+    if t_norm <= FLAT_STD * np.sqrt(n):
+        return np.full(n_pos, -1.0, dtype=np.float32)
+    b = band.astype(np.float32)
+    b -= float(b.mean())
+    mf = m.astype(np.float32)
+    num = np.asarray(cv2.matchTemplate(b, tz, cv2.TM_CCORR), dtype=np.float64).reshape(-1)
+    s1 = np.asarray(cv2.matchTemplate(b, mf, cv2.TM_CCORR), dtype=np.float64).reshape(-1)
+    s2 = np.asarray(cv2.matchTemplate(b * b, mf, cv2.TM_CCORR), dtype=np.float64).reshape(-1)
+    var = s2 - s1 * s1 / n
+    flat = var <= (FLAT_STD**2) * n
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scores = num / (t_norm * np.sqrt(np.where(flat, 1.0, var)))
+    scores = np.clip(scores, -1.0, 1.0)
+    scores[flat | ~np.isfinite(scores)] = -1.0
+    return scores.astype(np.float32)
+
+
 def parabola_offset(s_left: float, s_peak: float, s_right: float) -> float:
     """Sub-pixel offset in (−0.5, 0.5) of the vertex of the parabola through three equally spaced
     scores around a discrete maximum (0 when the three are collinear)."""
@@ -103,6 +173,7 @@ def search_row(
     sign: int = 1,
     allowed: NDArray[np.bool_] | None = None,
     subpixel: bool = True,
+    mask: NDArray[np.bool_] | None = None,
 ) -> RowSearch:
     """Find the template ``src[r0:r1+1, c0:c1+1]`` in ``dst`` along the same rows.
 
@@ -117,6 +188,8 @@ def search_row(
         allowed: optional (d_max − d_min + 1,) mask of the disparities that may win (e.g. those
             whose window centre lies on a fruit recognised in ``dst``), indexed by ``d − d_min``.
         subpixel: refine the best disparity with a parabola through its neighbours' scores.
+        mask: optional (r1 − r0 + 1, c1 − c0 + 1) bool mask of the template pixels that vote
+            (:func:`masked_ncc_row_scores`, e.g. the fruit's own pixels); None: eq. 1 as printed.
     """
     c0, r0, c1, r1 = window
     tw = c1 - c0 + 1
@@ -142,7 +215,12 @@ def search_row(
         run = idx[a : b + 1]
         lo = int(starts[run].min())
         hi = int(starts[run].max())
-        res = ncc_row_scores(template, dst[r0 : r1 + 1, lo : hi + tw])  # k ↔ start lo + k
+        sub = dst[r0 : r1 + 1, lo : hi + tw]
+        res = (  # k ↔ start lo + k
+            ncc_row_scores(template, sub)
+            if mask is None
+            else masked_ncc_row_scores(template, mask, sub)
+        )
         scores[run] = res[starts[run] - lo]
     best = int(np.argmax(np.where(valid, scores, -np.inf)))
     d_best = float(ds[best])

@@ -30,7 +30,7 @@ class StereoParams:
         subpixel: parabola refinement of the disparity (not in 002; measured in the eval).
         lr_check: left–right consistency check (not in 002). Off by default: measured on the
             synthetic Table 2 scenes it rejected more correct matches than wrong ones (pooled
-            success 66.3 % with it vs 76.7 % without, 193 targets).
+            success 59.9 % with it vs 72.4 % without, 352 targets, docs/stereo.md).
         lr_tol_px: largest disagreement of the backward search accepted by ``lr_check``.
         surface_to_centre: the fruit centre lies this many radii behind the triangulated
             feature point, along the viewing ray. Default (None): 0 for plain NCC — measured on
@@ -41,6 +41,20 @@ class StereoParams:
         masked_refine: refine the disparity by eq. 1 over the fruit's own mask pixels only,
             ±``masked_radius_px`` around the NCC peak (not in 002: occluding leaves and the
             background stop voting).
+        masked_ncc: score eq. 1 over the fruit's own mask pixels inside the template only
+            (:func:`pomona.stereo.ncc.masked_ncc_row_scores`), over the whole searched range
+            (not in 002; needs detections with masks, otherwise eq. 1 as printed).
+        centre_model: how ``center_m`` is obtained from the match. ``"offset"``: the feature
+            point (002's label centre at the matched disparity) moved ``surface_to_centre``
+            radii along its ray (default 0: 002's feature point itself). ``"sphere"``: the
+            fruit's mask re-matched around the NCC peak by a spheroid model of the fruit
+            (:mod:`pomona.stereo.sphere`); the centre is the mask's enclosing-circle centre at
+            the model's centre disparity (not in 002; needs masks, else ``"offset"``).
+        sphere_depth_ratio: κ of the spheroid model (depth semi-axis / image radius).
+        prefilter_sigma_px: Gaussian σ (px) applied to both grey images before the NCC search
+            (not in 002; 0: off). Independent sensor noise lowers eq. 1 on low-contrast
+            (backlit) fruit below the threshold; smoothing raises it. The sphere model still
+            reads the unfiltered images.
         pyramid: coarse-to-fine search (not in 002; for speed): eq. 1 over the allowed range on
             a pair downsampled 2^k times (k <= 3, the template's short side staying
             >= ``pyramid_min_px``), then at full resolution over ±(2^k + 2) px of the peak.
@@ -59,6 +73,10 @@ class StereoParams:
     lr_tol_px: float = 2.0
     surface_to_centre: float | None = None
     masked_refine: bool = False
+    masked_ncc: bool = False
+    centre_model: Literal["offset", "sphere"] = "offset"
+    sphere_depth_ratio: float = 0.8
+    prefilter_sigma_px: float = 0.0
     masked_radius_px: int = 6
     pyramid: bool = False
     pyramid_min_px: int = 12
@@ -77,6 +95,22 @@ class StereoParams:
                 "StereoParams.min_depth_m/max_depth_m",
                 "0 < min_depth_m < max_depth_m",
                 f"{self.min_depth_m}, {self.max_depth_m}",
+            )
+        if self.centre_model not in ("offset", "sphere"):
+            raise InputError(
+                "StereoParams.centre_model", "'offset' or 'sphere'", repr(self.centre_model)
+            )
+        if not 0 < float(self.sphere_depth_ratio) <= 2:
+            raise InputError(
+                "StereoParams.sphere_depth_ratio",
+                "a number in (0, 2]",
+                repr(self.sphere_depth_ratio),
+            )
+        if not 0 <= float(self.prefilter_sigma_px) <= 20:
+            raise InputError(
+                "StereoParams.prefilter_sigma_px",
+                "a number in [0, 20]",
+                repr(self.prefilter_sigma_px),
             )
         if float(self.lr_tol_px) < 0 or float(self.right_box_tol_px) < 0:
             raise InputError("StereoParams tolerances", "numbers >= 0", "a negative tolerance")
