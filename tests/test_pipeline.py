@@ -155,3 +155,16 @@ def test_stereo_pipelines_take_pairs_and_only_pairs() -> None:
     )
     with pytest.raises(InputError, match="depth frame"):
         rgbd.run(pair)
+
+
+def test_with_params_sets_a_stage_parameter_and_refuses_unknown_names() -> None:
+    config = PipelineConfig.load("rgbd-sizing")
+    changed = config.with_params({"measure.method": "pinhole", "fruit-instances.min_area_px": 9})
+    params = {s.name: dict(s.params) for s in changed.stages}
+    assert params["measure"] == {"method": "pinhole"}
+    assert params["fruit-instances"]["min_area_px"] == 9
+    assert dict(config.stages[-1].params) == {}  # the original is unchanged (frozen)
+    with pytest.raises(InputError, match="STAGE among"):
+        config.with_params({"no-such-stage.x": 1})
+    with pytest.raises(InputError, match=r"STAGE\.PARAM"):
+        config.with_params({"measure": 1})

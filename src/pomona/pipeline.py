@@ -92,6 +92,25 @@ class PipelineConfig(BaseModel):
             raise DataFileError(path, "expected a mapping with 'name' and 'stages'")
         return cls._validate(data, str(path))
 
+    def with_params(self, overrides: Mapping[str, Any]) -> PipelineConfig:
+        """A copy with stage parameters set: ``{"detector.model": "det.onnx"}`` sets ``model`` of
+        every stage named ``detector``; a name that no stage has is refused."""
+        stages = [dict(s.model_dump()) for s in self.stages]
+        for key, value in overrides.items():
+            stage_name, _, param = key.partition(".")
+            hits = [s for s in stages if s["name"] == stage_name]
+            if not param or not hits:
+                raise InputError(
+                    f"pipeline '{self.name}' override '{key}'",
+                    f"STAGE.PARAM with STAGE among {[s['name'] for s in stages]}",
+                    repr(key),
+                )
+            for s in hits:
+                s["params"] = {**s["params"], param: value}
+        return self._validate(
+            {**self.model_dump(), "stages": stages}, f"pipeline '{self.name}' with overrides"
+        )
+
     @classmethod
     def _validate(cls, data: dict[str, Any], where: str) -> PipelineConfig:
         try:
@@ -180,6 +199,8 @@ _STAGE_MODULES = (
     "pomona.depthsphere.stages",
     "pomona.stereo.stages",
     "pomona.pick.stages",
+    "pomona.deep.detect_stages",
+    "pomona.deep.segment_stages",
 )
 _loaded = False
 

@@ -10,7 +10,7 @@ import pytest
 from pomona.cli import main
 from pomona.core import fruits_from_csv, results_from_json
 from pomona.io import write_color, write_depth, write_stereo_rig
-from pomona.synth import generate_scene, render_rgbd, render_stereo
+from pomona.synth import generate_scene, render_dataset, render_rgbd, render_stereo
 
 
 def _run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
@@ -106,3 +106,20 @@ def test_run_closeshot_depth_finds_an_isolated_fruit(
         truth = sample.fruits[0].center_m
         assert truth is not None
         assert float(((found[0].center_m - truth) ** 2).sum() ** 0.5) < 0.01  # type: ignore[operator]
+
+
+def test_run_set_overrides_a_stage_parameter(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = render_dataset("cluster", n=1, seed=0, out=tmp_path / "data", resolution_scale=0.5)
+    base = ["run", "--config", "rgbd-truth-masks", str(data), "--json", "--no-overlays"]
+    code, _, _ = _run(
+        capsys, *base, "--out", str(tmp_path / "a"), "--set", "measure.method=pinhole"
+    )
+    assert code == 0
+    results = results_from_json((tmp_path / "a" / "results.json").read_text())
+    methods = {f.method for r in results for f in r.fruits}
+    assert methods == {"pinhole"}
+    code, _, err = _run(capsys, *base, "--out", str(tmp_path / "b"), "--set", "measure=pinhole")
+    assert code != 0
+    assert "STAGE.PARAM=VALUE" in err

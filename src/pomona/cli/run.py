@@ -7,6 +7,7 @@ import functools
 import json
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
@@ -80,6 +81,20 @@ def _jobs(
     return files, len(files)
 
 
+def _overrides(items: list[str]) -> dict[str, Any]:
+    """``["detector.model=det.onnx", "measure.method=pinhole"]`` → a mapping for
+    :meth:`PipelineConfig.with_params` (values read as YAML scalars)."""
+    import yaml
+
+    overrides: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            raise InputError("--set", "STAGE.PARAM=VALUE, e.g. detector.model=det.onnx", item)
+        overrides[key.strip()] = yaml.safe_load(value)
+    return overrides
+
+
 def _raise(exc: Exception) -> LabeledFrame:
     raise exc
 
@@ -119,6 +134,12 @@ def run(
         help="gripper_from_camera calibration file (pomona calibrate hand-eye): pick targets "
         "then include gripper-frame poses and deflection angles.",
     ),
+    set_: list[str] = typer.Option(
+        [],
+        "--set",
+        help="Set a stage parameter, STAGE.PARAM=VALUE (VALUE read as YAML), e.g. "
+        "--set detector.model=det.onnx; repeatable.",
+    ),
     overlays: bool = typer.Option(True, help="Write overlay images with the sizes."),
     json_: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
@@ -127,10 +148,13 @@ def run(
     pipelines with a pick stage) go to --out."""
     from pomona.core import results_to_csv, results_to_json
     from pomona.io import write_color
-    from pomona.pipeline import Pipeline, builtin_configs, frame_of, run_batch
+    from pomona.pipeline import Pipeline, PipelineConfig, builtin_configs, frame_of, run_batch
     from pomona.report import draw_overlay, plot_size_distribution
 
-    pipeline = Pipeline.from_config(config if config in builtin_configs() else Path(config))
+    pipeline_config = PipelineConfig.load(config if config in builtin_configs() else Path(config))
+    if set_:
+        pipeline_config = pipeline_config.with_params(_overrides(set_))
+    pipeline = Pipeline(pipeline_config)
     camera = _intrinsics_source(intrinsics)
     jobs, total = _jobs(
         inputs,
