@@ -1,0 +1,403 @@
+"""Detector data: pomona datasets → training samples, and the pre/post-processing both inference
+back-ends share.
+
+This module imports neither torch nor onnxruntime: arrays stay numpy until
+:func:`to_torch_target` (training) or the back-end turns them into tensors, so the onnxruntime
+detector (:mod:`pomona.deep.detect_onnx`) runs without torch.
+
+Coordinates. pomona's boxes put pixel centres at integers (the image spans [−0.5, W − 0.5],
+docs/conventions.md); torchvision's detection models put the image on [0, W] (corner origin). The
+boundary is crossed here and only here: ``x_tv = x_pomona + 0.5`` on the way in, ``x_pomona =
+x_tv − 0.5`` on the way out, and a resize by ``s`` is ``x_tv' = s · x_tv`` (the conventions page's
+``u' = s·(u + 0.5) − 0.5``).
+
+Every image a model sees has been resized by pomona (bilinear/area, cv2), never by the model: the
+models' own resize is switched off (:func:`pomona.deep.detectors.build_detector`), so torch and
+ONNX see exactly the same pixels. At inference the image is scaled so its longer side is the
+model's ``input_size`` and placed at the top-left of an ``input_size`` square of zeros
+(:func:`letterbox`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pomona.core import Detections, LabeledFrame
+from pomona.errors import InputError, describe_array
+
+__all__ = [
+    "Augment",
+    "DetectionSample",
+    "DetectionTrainSet",
+    "Letterboxed",
+    "check_rgb",
+    "class_mapping",
+    "letterbox",
+    "predictions_to_detections",
+    "prepare_sample",
+]
+
+
+def check_rgb(rgb: Any, name: str = "rgb") -> NDArray[np.uint8]:
+    """``rgb`` as a (H, W, 3) uint8 array, or an :class:`InputError`."""
+    array = np.asarray(rgb)
+    if (
+        array.ndim != 3
+        or array.shape[2] != 3
+        or array.dtype != np.uint8
+        or min(array.shape[:2]) < 1
+    ):
+        raise InputError(name, "uint8 RGB array of shape (H, W, 3)", describe_array(array))
+    return array
+
+
+def _resize(
+    image: NDArray[Any], size_wh: tuple[int, int], *, nearest: bool = False
+) -> NDArray[Any]:
+    w, h = size_wh
+    if image.shape[1] == w and image.shape[0] == h:
+        return image
+    if nearest:
+        interp = cv2.INTER_NEAREST
+    elif w < image.shape[1]:
+        interp = cv2.INTER_AREA  # anti-aliased down-scaling
+    else:
+        interp = cv2.INTER_LINEAR
+    return np.asarray(cv2.resize(image, (w, h), interpolation=interp))
+
+
+# -- inference: letterbox in, detections out ----------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Letterboxed:
+    """A model input and how it maps back to the original image.
+
+    Attributes:
+        chw: (3, S, S) float32 RGB in [0, 1]; the image at the top-left, zeros elsewhere.
+        scale_xy: (sx, sy) with ``x_tv(input) = sx · x_tv(original)``.
+        resized_wh: size of the image inside the square.
+        original_hw: (H, W) of the original image.
+    """
+
+    chw: NDArray[np.float32]
+    scale_xy: tuple[float, float]
+    resized_wh: tuple[int, int]
+    original_hw: tuple[int, int]
+
+
+def letterbox(rgb: NDArray[np.uint8], input_size: int) -> Letterboxed:
+    """Scale ``rgb`` so its longer side is ``input_size`` and pad it (bottom/right, zeros) to an
+    ``input_size`` square, as float32 CHW in [0, 1]."""
+    image = check_rgb(rgb)
+    h, w = image.shape[:2]
+    s = input_size / max(h, w)
+    rw, rh = max(1, round(w * s)), max(1, round(h * s))
+    resized = _resize(image, (rw, rh))
+    chw = np.zeros((3, input_size, input_size), dtype=np.float32)
+    chw[:, :rh, :rw] = resized.transpose(2, 0, 1).astype(np.float32) / 255.0
+    return Letterboxed(chw, (rw / w, rh / h), (rw, rh), (h, w))
+
+
+def predictions_to_detections(
+    boxes_tv: NDArray[Any],
+    labels: NDArray[Any],
+    scores: NDArray[Any],
+    masks: NDArray[Any] | None,
+    box: Letterboxed,
+    *,
+    class_names: Sequence[str],
+    score_threshold: float,
+) -> Detections:
+    """A model's outputs on a :func:`letterbox` input → :class:`Detections` in the original
+    image's pixels (boxes clipped to the image; ``labels`` 1..K → ``class_ids`` 0..K−1; mask
+    probabilities (N, 1, S, S) resized back and thresholded at 0.5)."""
+    h, w = box.original_hw
+    scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+    keep = scores >= score_threshold
+    labels = np.asarray(labels).reshape(-1).astype(np.int64)
+    keep &= (labels >= 1) & (labels <= len(class_names))
+    b = np.asarray(boxes_tv, dtype=np.float64).reshape(-1, 4)[keep]
+    sx, sy = box.scale_xy
+    xyxy = np.empty_like(b)
+    xyxy[:, [0, 2]] = np.clip(b[:, [0, 2]] / sx, 0.0, w) - 0.5
+    xyxy[:, [1, 3]] = np.clip(b[:, [1, 3]] / sy, 0.0, h) - 0.5
+    xyxy[:, 2] = np.maximum(xyxy[:, 2], xyxy[:, 0])
+    xyxy[:, 3] = np.maximum(xyxy[:, 3], xyxy[:, 1])
+    out_masks = None
+    if masks is not None:
+        m = np.asarray(masks, dtype=np.float32)
+        m = m.reshape(m.shape[0], m.shape[-2], m.shape[-1])[keep]
+        rw, rh = box.resized_wh
+        out_masks = np.zeros((m.shape[0], h, w), dtype=bool)
+        for i in range(m.shape[0]):
+            out_masks[i] = _resize(np.ascontiguousarray(m[i, :rh, :rw]), (w, h)) > 0.5
+    return Detections(
+        xyxy,
+        scores=scores[keep],
+        class_ids=labels[keep] - 1,
+        masks=out_masks,
+        class_names=tuple(class_names),
+    )
+
+
+# -- training samples --------------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True)
+class Augment:
+    """Training-time augmentation for fruit detectors.
+
+    Attributes:
+        scale_range: random zoom of the image relative to ``imgsz`` (scale jitter); (1, 1) off.
+        hflip: probability of a horizontal flip (fruit scenes are mirror-symmetric).
+        brightness, contrast, saturation: colour jitter factors drawn from [1 − a, 1 + a]
+            (sun and shade change fruit colour: 002 §III, six lighting conditions).
+        hue: hue shift drawn from [−hue, hue] of a full turn.
+        min_visible: a box cut by the crop is kept when at least this fraction of it remains.
+    """
+
+    scale_range: tuple[float, float] = (0.75, 1.25)
+    hflip: float = 0.5
+    brightness: float = 0.25
+    contrast: float = 0.25
+    saturation: float = 0.25
+    hue: float = 0.02
+    min_visible: float = 0.4
+
+    @classmethod
+    def none(cls) -> Augment:
+        """No augmentation (the image resized to ``imgsz`` only)."""
+        return cls(
+            scale_range=(1.0, 1.0), hflip=0.0, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class DetectionSample:
+    """One training sample in torchvision's conventions (still numpy).
+
+    Attributes:
+        chw: (3, h, w) float32 RGB in [0, 1].
+        boxes_tv: (N, 4) float32 xyxy, corner-origin pixels of ``chw``.
+        labels: (N,) int64 in 1..K (0 is torchvision's background).
+        masks: (N, h, w) uint8 instance masks, or None.
+        frame_id: where it came from.
+    """
+
+    chw: NDArray[np.float32]
+    boxes_tv: NDArray[np.float32]
+    labels: NDArray[np.int64]
+    masks: NDArray[np.uint8] | None
+    frame_id: str
+
+
+def class_mapping(dataset_names: Sequence[str], model_names: Sequence[str]) -> NDArray[np.int64]:
+    """Dataset class id → model class id (0-based). Classes match by name; a single-class model
+    takes every labelled object as its class (a fruit detector trained on any fruit dataset)."""
+    model = list(model_names)
+    if len(model) == 1:
+        return np.zeros(max(1, len(dataset_names)), dtype=np.int64)
+    out = np.zeros(max(1, len(dataset_names)), dtype=np.int64)
+    for i, name in enumerate(dataset_names):
+        if name not in model:
+            raise InputError(
+                f"dataset class '{name}'", f"one of the model's classes {model}", "no such class"
+            )
+        out[i] = model.index(name)
+    return out
+
+
+def _jitter_colour(image: NDArray[np.float32], aug: Augment, rng: np.random.Generator) -> None:
+    """In-place colour jitter of (h, w, 3) float32 RGB in [0, 1]."""
+    if aug.brightness > 0:
+        image *= rng.uniform(1 - aug.brightness, 1 + aug.brightness)
+    if aug.contrast > 0:
+        mean = float(image.mean())
+        image -= mean
+        image *= rng.uniform(1 - aug.contrast, 1 + aug.contrast)
+        image += mean
+    if aug.saturation > 0:
+        grey = image @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+        f = rng.uniform(1 - aug.saturation, 1 + aug.saturation)
+        image *= f
+        image += (1 - f) * grey[..., None]
+    np.clip(image, 0.0, 1.0, out=image)
+    if aug.hue > 0:
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)  # float: H in degrees
+        hsv[..., 0] = (hsv[..., 0] + 360.0 * rng.uniform(-aug.hue, aug.hue)) % 360.0
+        image[...] = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+
+
+def prepare_sample(
+    item: LabeledFrame,
+    *,
+    imgsz: int,
+    mapping: NDArray[np.int64],
+    augment: Augment | None,
+    rng: np.random.Generator,
+    crop_size: int | None = None,
+    with_masks: bool = False,
+) -> DetectionSample:
+    """A :class:`LabeledFrame` → a :class:`DetectionSample`.
+
+    The image is scaled so its longer side is ``imgsz`` (times a random zoom in
+    ``augment.scale_range``); a zoomed-in image is cropped at a random place to at most the
+    un-zoomed size (or to ``crop_size`` × ``crop_size`` patches, which train at full resolution for
+    the cost of a small image), a zoomed-out one is padded with zeros at a random place, so the
+    model's input has a fixed size and the zoom is not undone. Then a random horizontal flip and
+    colour jitter. Boxes follow; a box cut by the crop survives if ``augment.min_visible`` of it
+    remains. Frames without boxes give samples without boxes (negatives).
+    """
+    rgb = item.frame.require_color()
+    truth = item.truth
+    h, w = rgb.shape[:2]
+    aug = augment or Augment.none()
+    base = imgsz / max(h, w)
+    lo, hi = aug.scale_range
+    zoom = float(lo) if lo == hi else float(rng.uniform(lo, hi))
+    s = base * zoom
+    rw, rh = max(1, round(w * s)), max(1, round(h * s))
+    sx, sy = rw / w, rh / h
+    image = _resize(rgb, (rw, rh))
+    boxes = truth.xyxy_px.astype(np.float64) + 0.5
+    boxes[:, [0, 2]] *= sx
+    boxes[:, [1, 3]] *= sy
+    assert truth.class_ids is not None
+    ids = truth.class_ids.astype(np.int64)
+    if ids.size and int(ids.max()) >= mapping.size:
+        raise InputError(
+            f"frame '{item.frame_id}' class ids", f"ids below {mapping.size}", str(ids)
+        )
+    labels = mapping[ids] + 1 if ids.size else np.zeros(0, dtype=np.int64)
+    masks = None
+    if with_masks:
+        if truth.masks is None:
+            raise InputError(
+                f"frame '{item.frame_id}' ground truth",
+                "instance masks (a Mask R-CNN trains on masks)",
+                "boxes only",
+            )
+        masks = np.stack([_resize(m.astype(np.uint8), (rw, rh), nearest=True) for m in truth.masks])
+        masks = masks.reshape(len(truth), rh, rw)
+    # window: the un-zoomed size, or a crop_size patch
+    win_w = min(round(w * base), crop_size or imgsz)
+    win_h = min(round(h * base), crop_size or imgsz)
+    x0 = (
+        int(rng.integers(0, rw - win_w + 1))
+        if rw > win_w
+        else -int(rng.integers(0, win_w - rw + 1))
+    )
+    y0 = (
+        int(rng.integers(0, rh - win_h + 1))
+        if rh > win_h
+        else -int(rng.integers(0, win_h - rh + 1))
+    )
+    canvas = np.zeros((win_h, win_w, 3), dtype=np.uint8)
+    sx0, sy0 = max(x0, 0), max(y0, 0)
+    dx0, dy0 = max(-x0, 0), max(-y0, 0)
+    cw, ch = min(rw - sx0, win_w - dx0), min(rh - sy0, win_h - dy0)
+    canvas[dy0 : dy0 + ch, dx0 : dx0 + cw] = image[sy0 : sy0 + ch, sx0 : sx0 + cw]
+    if masks is not None:
+        mcanvas = np.zeros((len(masks), win_h, win_w), dtype=np.uint8)
+        mcanvas[:, dy0 : dy0 + ch, dx0 : dx0 + cw] = masks[:, sy0 : sy0 + ch, sx0 : sx0 + cw]
+        masks = mcanvas
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    boxes[:, [0, 2]] -= x0
+    boxes[:, [1, 3]] -= y0
+    boxes[:, [0, 2]] = np.clip(boxes[:, [0, 2]], max(dx0, 0), dx0 + cw)
+    boxes[:, [1, 3]] = np.clip(boxes[:, [1, 3]], max(dy0, 0), dy0 + ch)
+    bw, bh = boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]
+    keep = (bw >= 1.0) & (bh >= 1.0) & (bw * bh >= aug.min_visible * np.maximum(area, 1e-9))
+    if masks is not None:
+        keep &= masks.reshape(len(masks), -1).any(axis=1)
+        masks = masks[keep]
+    boxes, labels = boxes[keep], labels[keep]
+    if aug.hflip > 0 and rng.random() < aug.hflip:
+        canvas = canvas[:, ::-1]
+        boxes[:, [0, 2]] = win_w - boxes[:, [2, 0]]
+        if masks is not None:
+            masks = masks[:, :, ::-1]
+    image_f = canvas.astype(np.float32) / 255.0
+    if any(v > 0 for v in (aug.brightness, aug.contrast, aug.saturation, aug.hue)):
+        _jitter_colour(image_f, aug, rng)
+    return DetectionSample(
+        np.ascontiguousarray(image_f.transpose(2, 0, 1)),
+        boxes.astype(np.float32).reshape(-1, 4),
+        labels.astype(np.int64),
+        None if masks is None else np.ascontiguousarray(masks),
+        item.frame_id,
+    )
+
+
+class DetectionTrainSet:
+    """A map-style dataset (``len``, ``[i]``) of :class:`DetectionSample` for a torch
+    ``DataLoader``, built on any pomona dataset (or list of :class:`LabeledFrame`).
+
+    Augmentation is seeded per (seed, epoch, index) — call :meth:`set_epoch` — so a run and a
+    resumed run draw the same samples.
+    """
+
+    def __init__(
+        self,
+        frames: Any,
+        *,
+        imgsz: int,
+        class_names: Sequence[str],
+        augment: Augment | None = None,
+        crop_size: int | None = None,
+        with_masks: bool = False,
+        seed: int = 0,
+    ) -> None:
+        if isinstance(imgsz, bool) or not isinstance(imgsz, int) or imgsz < 32:
+            raise InputError("imgsz", "an integer >= 32 (pixels)", repr(imgsz))
+        if crop_size is not None and (not isinstance(crop_size, int) or crop_size < 32):
+            raise InputError("crop_size", "None or an integer >= 32 (pixels)", repr(crop_size))
+        self.frames = frames
+        self.imgsz = imgsz
+        self.class_names = tuple(class_names)
+        names = tuple(getattr(frames, "class_names", ()) or self.class_names)
+        self.mapping = class_mapping(names, self.class_names)
+        self.augment = augment
+        self.crop_size = crop_size
+        self.with_masks = with_masks
+        self.seed = seed
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, i: int) -> DetectionSample:
+        rng = np.random.default_rng([self.seed, self.epoch, int(i)])
+        return prepare_sample(
+            self.frames[i],
+            imgsz=self.imgsz,
+            mapping=self.mapping,
+            augment=self.augment,
+            rng=rng,
+            crop_size=self.crop_size,
+            with_masks=self.with_masks,
+        )
+
+
+def to_torch_target(sample: DetectionSample, torch: Any, device: str) -> tuple[Any, dict[str, Any]]:
+    """``(image tensor, target dict)`` as torchvision's detection models take them."""
+    image = torch.from_numpy(sample.chw).to(device)
+    target: dict[str, Any] = {
+        "boxes": torch.from_numpy(sample.boxes_tv).reshape(-1, 4).to(device),
+        "labels": torch.from_numpy(sample.labels).to(device),
+    }
+    if sample.masks is not None:
+        target["masks"] = torch.from_numpy(sample.masks).to(device)
+    return image, target
+
+
+def iterations_per_epoch(n_frames: int, batch_size: int) -> int:
+    """Batches per epoch (the last one may be short)."""
+    return max(1, math.ceil(n_frames / batch_size))

@@ -1,0 +1,169 @@
+"""pomona.deep.detect_data: coordinates across the pomona/torchvision boundary, augmentation,
+class mapping. numpy only (no torch needed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pomona.core import Detections, LabeledFrame, RGBDFrame
+from pomona.deep.detect_data import (
+    Augment,
+    DetectionTrainSet,
+    class_mapping,
+    letterbox,
+    predictions_to_detections,
+    prepare_sample,
+)
+from pomona.errors import InputError
+
+
+def _frame(h: int = 60, w: int = 80, boxes: list[list[float]] | None = None) -> LabeledFrame:
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
+    xyxy = np.array(boxes if boxes is not None else [[9.5, 4.5, 29.5, 19.5]], dtype=float)
+    return LabeledFrame(RGBDFrame(rgb, None, frame_id="f"), Detections(xyxy.reshape(-1, 4)))
+
+
+def test_letterbox_scales_longer_side_and_pads() -> None:
+    rgb = np.full((50, 100, 3), 255, dtype=np.uint8)
+    box = letterbox(rgb, 64)
+    assert box.chw.shape == (3, 64, 64)
+    assert box.resized_wh == (64, 32)
+    assert box.scale_xy == pytest.approx((0.64, 0.64))
+    assert np.all(box.chw[:, :32, :64] == 1.0)
+    assert np.all(box.chw[:, 32:, :] == 0.0)
+
+
+def test_predictions_map_back_to_original_pixels() -> None:
+    # 100 x 200 (H x W) image at input size 100: scale 0.5; corner-origin (10, 10, 30, 20) in
+    # the input is (20, 20, 60, 40) corner-origin in the original, minus 0.5 in pomona's frame
+    rgb = np.zeros((100, 200, 3), dtype=np.uint8)
+    box = letterbox(rgb, 100)
+    det = predictions_to_detections(
+        np.array([[10.0, 10.0, 30.0, 20.0], [0.0, 0.0, 5.0, 5.0]]),
+        np.array([1, 1]),
+        np.array([0.9, 0.1]),
+        None,
+        box,
+        class_names=("apple",),
+        score_threshold=0.5,
+    )
+    assert len(det) == 1
+    np.testing.assert_allclose(det.xyxy_px[0], [19.5, 19.5, 59.5, 39.5])
+    assert det.class_names == ("apple",)
+    assert det.class_ids.tolist() == [0]
+
+
+def test_predictions_are_clipped_to_the_image_and_masks_resized() -> None:
+    rgb = np.zeros((40, 80, 3), dtype=np.uint8)
+    box = letterbox(rgb, 40)  # resized 40 x 20 inside the 40 x 40 square
+    masks = np.zeros((1, 1, 40, 40), dtype=np.float32)
+    masks[0, 0, :10, :20] = 1.0
+    det = predictions_to_detections(
+        np.array([[-5.0, -5.0, 39.0, 35.0]]),  # sticks out of the resized image (20 px high)
+        np.array([1]),
+        np.array([0.9]),
+        masks,
+        box,
+        class_names=("fruit",),
+        score_threshold=0.5,
+    )
+    assert det.xyxy_px[0].tolist() == pytest.approx([-0.5, -0.5, 77.5, 39.5])
+    assert det.masks is not None
+    assert det.masks.shape == (1, 40, 80)
+    assert det.masks[0, :20, :40].all()
+    assert not det.masks[0, 20:, :].any()
+
+
+def test_prepare_sample_converts_boxes_to_torchvision_frame() -> None:
+    item = _frame()
+    rng = np.random.default_rng(0)
+    sample = prepare_sample(
+        item, imgsz=160, mapping=np.zeros(1, np.int64), augment=Augment.none(), rng=rng
+    )
+    assert sample.chw.shape == (3, 120, 160)
+    np.testing.assert_allclose(sample.boxes_tv[0], (np.array([9.5, 4.5, 29.5, 19.5]) + 0.5) * 2)
+    assert sample.labels.tolist() == [1]
+
+
+def test_hflip_mirrors_boxes() -> None:
+    item = _frame()
+    aug = Augment(scale_range=(1.0, 1.0), hflip=1.0, brightness=0, contrast=0, saturation=0, hue=0)
+    plain = prepare_sample(
+        item,
+        imgsz=80,
+        mapping=np.zeros(1, np.int64),
+        augment=Augment.none(),
+        rng=np.random.default_rng(0),
+    )
+    flipped = prepare_sample(
+        item, imgsz=80, mapping=np.zeros(1, np.int64), augment=aug, rng=np.random.default_rng(0)
+    )
+    np.testing.assert_allclose(flipped.chw, plain.chw[:, :, ::-1])
+    x0, y0, x1, y1 = plain.boxes_tv[0]
+    np.testing.assert_allclose(flipped.boxes_tv[0], [80 - x1, y0, 80 - x0, y1])
+
+
+def test_zoom_and_crop_keep_boxes_inside_and_frames_without_boxes() -> None:
+    item = _frame(boxes=[[9.5, 4.5, 29.5, 19.5], [50.5, 30.5, 70.5, 55.5]])
+    aug = Augment(scale_range=(0.6, 1.6))
+    for seed in range(20):
+        s = prepare_sample(
+            item,
+            imgsz=80,
+            mapping=np.zeros(1, np.int64),
+            augment=aug,
+            rng=np.random.default_rng(seed),
+            crop_size=48,
+        )
+        h, w = s.chw.shape[1:]
+        assert (h, w) == (48, 48)
+        assert np.all(s.boxes_tv[:, [0, 2]] >= 0)
+        assert np.all(s.boxes_tv[:, [0, 2]] <= w)
+        assert np.all(s.boxes_tv[:, [1, 3]] >= 0)
+        assert np.all(s.boxes_tv[:, [1, 3]] <= h)
+        assert s.chw.min() >= 0.0
+        assert s.chw.max() <= 1.0
+    empty = _frame(boxes=[])
+    s = prepare_sample(
+        empty, imgsz=64, mapping=np.zeros(1, np.int64), augment=aug, rng=np.random.default_rng(0)
+    )
+    assert s.boxes_tv.shape == (0, 4)
+    assert s.labels.shape == (0,)
+
+
+def test_train_set_is_seeded_per_epoch() -> None:
+    frames = [_frame(), _frame()]
+    ds = DetectionTrainSet(frames, imgsz=64, class_names=("fruit",), augment=Augment(), seed=3)
+    a = ds[0].chw
+    assert np.array_equal(a, ds[0].chw)
+    ds.set_epoch(1)
+    assert not np.array_equal(a, ds[0].chw)
+
+
+def test_class_mapping() -> None:
+    assert class_mapping(("class_0", "class_1"), ("apple",)).tolist() == [0, 0]
+    assert class_mapping(("leaf", "fruit"), ("fruit", "leaf")).tolist() == [1, 0]
+    with pytest.raises(InputError, match="branch"):
+        class_mapping(("branch",), ("fruit", "leaf"))
+
+
+def test_masks_required_for_mask_models() -> None:
+    with pytest.raises(InputError, match="instance masks"):
+        prepare_sample(
+            _frame(),
+            imgsz=64,
+            mapping=np.zeros(1, np.int64),
+            augment=None,
+            rng=np.random.default_rng(0),
+            with_masks=True,
+        )
+
+
+@pytest.mark.parametrize(
+    "bad", [np.zeros((10, 10)), np.zeros((10, 10, 3)), np.zeros((10, 10, 4), np.uint8)]
+)
+def test_letterbox_refuses_bad_images(bad: np.ndarray) -> None:
+    with pytest.raises(InputError, match="uint8 RGB"):
+        letterbox(bad, 32)
