@@ -271,7 +271,11 @@ def _print_synthetic(report: dict[str, Any]) -> None:
 @eval_app.command("segmentation")
 def eval_segmentation_cmd(
     dataset: Path | None = typer.Argument(None, help="Labelled dataset (any supported layout)."),
-    model: Path | None = typer.Option(None, help="SVM model file (default: the shipped one)."),
+    model: Path | None = typer.Option(
+        None,
+        help="SVM model file (default: the shipped one), or a trained segmenter (.pt / .onnx): "
+        "then fruit pixel P/R/F1/IoU of that model (003 §2.3).",
+    ),
     split: str | None = typer.Option(None, help="Split to evaluate (e.g. valid)."),
     synthetic: bool = typer.Option(
         False, help="Per-illumination pixel metrics on synthetic scenes."
@@ -294,6 +298,9 @@ def eval_segmentation_cmd(
         evaluate_segmentation_synthetic,
     )
 
+    if model is not None and model.suffix.lower() in (".pt", ".onnx"):
+        _eval_segmenter_model(dataset, model, split=split, limit=limit, json_=json_)
+        return
     m = _load(model)
     result: dict[str, Any] = {}
     if dataset is None and not synthetic and not branches:
@@ -339,6 +346,56 @@ def eval_segmentation_cmd(
             out.print(f"thinnest branch found: {bw['thinnest_found_px']} px (004: >= 5 px)")
     if json_:
         print_json(result)
+
+
+def _eval_segmenter_model(
+    dataset: Path | None, model: Path, *, split: str | None, limit: int | None, json_: bool
+) -> None:
+    """``eval segmentation DATASET --model FILE.pt|.onnx``: fruit pixel figures of a segmenter."""
+    from pomona.deep.segmenter import load_segmenter
+    from pomona.io import open_dataset
+    from pomona.segment.deep_eval import evaluate_segmenter
+
+    if dataset is None:
+        print_error("give a DATASET to evaluate the segmenter model on")
+        raise SystemExit(2)
+    seg = load_segmenter(model)
+    ds = open_dataset(dataset, split=split)
+    rep = evaluate_segmenter(ds, seg, limit=limit)
+    rep["model"] = str(model)
+    if json_:
+        print_json(rep)
+        return
+    pi = rep["per_image"]
+    out.print(
+        table(
+            f"segmenter {model.name} on {dataset}" + (f" [{split}]" if split else ""),
+            ["pooling", "pixel P", "pixel R", "pixel F1", "IoU", "frames", "ms/frame"],
+            [
+                [
+                    "pooled",
+                    rep["precision"],
+                    rep["recall"],
+                    rep["f1"],
+                    rep["iou"],
+                    rep["n_frames"],
+                    rep["ms_per_frame"],
+                ],
+                [
+                    "per image",
+                    pi["precision"],
+                    pi["recall"],
+                    pi["f1"],
+                    pi["iou"],
+                    rep["n_frames"],
+                    None,
+                ],
+            ],
+        )
+    )
+    out.print("scored: " + "; ".join(rep["scored"]) + " (003: P 93.33 %, R 81.49 %, F1 86.42 %)")
+    if rep["frames_skipped"]:
+        print_warning(f"{len(rep['frames_skipped'])} frames without colour or pixel truth skipped")
 
 
 @bench_app.command("svm")
