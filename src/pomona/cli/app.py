@@ -24,7 +24,7 @@ bench_app = typer.Typer(
     help="Speed benchmarks that print comparable figures (ratios in one run).", no_args_is_help=True
 )
 train_app = typer.Typer(
-    help="Train models (SVM colour classifier, detectors) from datasets or region files.",
+    help="Train models (SVM colour classifier, deep detectors and segmenters) from datasets.",
     no_args_is_help=True,
 )
 calibrate_app = typer.Typer(
@@ -41,13 +41,17 @@ app.add_typer(bench_app, name="bench")
 from pomona.cli import (  # noqa: E402, F401
     bench,
     dataset,
+    deepbench,
     demo,
     depthsphere,
+    detector,
     evaluate,
+    export,
     info,
     picking,
     run,
     segment,
+    segmenter,
     sizing,
     stereo,
     synth,

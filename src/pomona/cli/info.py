@@ -14,13 +14,19 @@ from pomona.cli.app import app
 
 OPTIONAL_PACKAGES = {
     # import name: (distribution name, pomona extra, what it enables)
-    "torch": ("torch", "torch", "deep detectors and segmenters"),
-    "torchvision": ("torchvision", "torch", "Faster/Mask R-CNN back-ends"),
-    "onnxruntime": ("onnxruntime", "onnx", "ONNX model inference"),
+    "torch": ("torch", "deep", "deep detectors and segmenters (training, torch inference)"),
+    "torchvision": ("torchvision", "deep", "Faster/Mask R-CNN and SSDlite detectors"),
+    "segmentation_models_pytorch": (
+        "segmentation-models-pytorch",
+        "deep",
+        "DeepLabv3+ segmenters (003)",
+    ),
+    "onnx": ("onnx", "deep", "exporting models to ONNX"),
+    "onnxruntime": ("onnxruntime", "onnx", "running exported ONNX models without torch"),
     "pyrealsense2": ("pyrealsense2", "realsense", "RealSense live capture and .bag files"),
     "rosbags": ("rosbags", "rosbag", "ROS 1/2 bag recordings"),
     "open3d": ("open3d", "open3d", "point-cloud visualisation"),
-    "ultralytics": ("ultralytics", "(AGPL, install yourself)", "YOLO adapter"),
+    "ultralytics": ("ultralytics", "yolo", "YOLO adapter (Ultralytics is AGPL-3.0: opt in)"),
 }
 CORE_PACKAGES = (
     "numpy",
@@ -96,7 +102,7 @@ def info(json_: bool = typer.Option(False, "--json", help="Print one JSON object
                     k,
                     "yes" if v["available"] else "no",
                     v["version"],
-                    f"pomona[{v['extra']}]" if not v["extra"].startswith("(") else v["extra"],
+                    f"pomona[{v['extra']}]",
                     v["enables"],
                 )
                 for k, v in data["optional"].items()

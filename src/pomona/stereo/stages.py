@@ -3,17 +3,20 @@
 Registers itself on import; the pipeline imports it once ``"pomona.stereo.stages"`` is listed in
 ``pomona.pipeline._STAGE_MODULES``. It needs ``FrameState.stereo`` (the pair); detections from an
 earlier stage are not used (a stereo pair needs detections in both images, so the stage runs its
-own ``detector``: ``"colour"`` — :func:`pomona.stereo.colour_detector` — until the segmentation
-stage offers a per-image detector).
+own ``detector`` on both): ``"colour"`` — :func:`pomona.stereo.colour_detector` — or the path of a
+trained deep detector (a pomona ``.pt`` checkpoint or ``.onnx`` export, issue 9; 002 uses Faster
+R-CNN), run at ``detector_score_threshold``.
 """
 
 from __future__ import annotations
 
+import functools
+from pathlib import Path
 from typing import Any
 
 from pomona.errors import InputError
 from pomona.pipeline import FrameState, register_stage
-from pomona.stereo.detect import colour_detector
+from pomona.stereo.detect import Detector, colour_detector
 from pomona.stereo.localise import localise_pair
 from pomona.stereo.params import StereoParams
 
@@ -22,22 +25,43 @@ __all__: list[str] = []
 _DETECTORS = {"colour": colour_detector}
 
 
+def _detector_fn(detector: str, score_threshold: float) -> Detector:
+    if detector in _DETECTORS:
+        return _DETECTORS[detector]
+    if Path(detector).suffix.lower() in (".pt", ".pth", ".onnx"):
+        from pomona.deep.detect_stages import cached_detector
+
+        model = cached_detector(detector)
+        return functools.partial(model.detect, score_threshold=score_threshold)
+    raise InputError(
+        "stereo-localise detector",
+        f"one of {sorted(_DETECTORS)} or a detector model file (.pt / .onnx)",
+        repr(detector),
+    )
+
+
 @register_stage(
     "stereo-localise",
     kind="measure",
     description="002: recognise both images, window zooming, NCC along rows, triangulation",
 )
-def _stereo_localise(state: FrameState, *, detector: str = "colour", **params: Any) -> FrameState:
+def _stereo_localise(
+    state: FrameState,
+    *,
+    detector: str = "colour",
+    detector_score_threshold: float = 0.5,
+    **params: Any,
+) -> FrameState:
     if state.stereo is None:
         raise InputError(
             f"stage 'stereo-localise' on frame '{state.frame.frame_id}'",
             "a stereo pair (pipeline input: stereo)",
             "a single image",
         )
-    if detector not in _DETECTORS:
-        raise InputError("stereo-localise detector", f"one of {sorted(_DETECTORS)}", repr(detector))
     res = localise_pair(
-        state.stereo, detector=_DETECTORS[detector], params=StereoParams.from_dict(params)
+        state.stereo,
+        detector=_detector_fn(detector, detector_score_threshold),
+        params=StereoParams.from_dict(params),
     )
     timings = {**state.timings_ms, **{f"stereo.{k}": v for k, v in res.timings_ms.items()}}
     return state.replace(
