@@ -189,11 +189,17 @@ class SphereFit:
 def _sphere_lstsq(p: F64) -> tuple[F64, float]:
     m = p.mean(axis=0)
     q = p - m
-    a = np.column_stack([2 * q, np.ones(len(q))])
+    # least squares of [2q 1]·(c, k) = |q|² by its normal equations: q is centred, so they
+    # decouple into 4·qᵀq·c = 2·qᵀ|q|² and k = mean |q|² (much faster than lstsq on these few
+    # hundred points)
     b = np.einsum("ij,ij->i", q, q)
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    c = sol[:3]
-    return c + m, math.sqrt(max(float(sol[3] + c @ c), 0.0))
+    try:
+        c = np.linalg.solve(2.0 * (q.T @ q), q.T @ b)
+    except np.linalg.LinAlgError:
+        sol, *_ = np.linalg.lstsq(np.column_stack([2 * q, np.ones(len(q))]), b, rcond=None)
+        return sol[:3] + m, math.sqrt(max(float(sol[3] + sol[:3] @ sol[:3]), 0.0))
+    k = float(b.mean())
+    return c + m, math.sqrt(max(k + float(c @ c), 0.0))
 
 
 def _band(
@@ -211,7 +217,8 @@ def _band(
     pv = centre[1] / zc * intr.fy + intr.cy
     disc = 1.15 * rad * intr.fx / max(zc - rad, 0.05) + 2
     near = (us - pu) ** 2 + (vs - pv) ** 2 <= disc * disc
-    d = np.linalg.norm(pts_m - centre, axis=1)
+    e = pts_m - centre
+    d = np.sqrt(np.einsum("ij,ij->i", e, e))
     out: B = near & (np.abs(d - rad) < max(0.003, 0.12 * rad)) & (pts_m[:, 2] < centre[2])
     return out
 
@@ -254,6 +261,16 @@ def fit_fruit_sphere(
     centre = np.array(
         [(cu - intrinsics.cx) / intrinsics.fx * z0, (cv - intrinsics.cy) / intrinsics.fy * z0, z0]
     )
+    # every band below lies in the disc of a sphere up to 3 R near the start: select the
+    # aggregate's points there once (the fits then touch only them)
+    reach_px = 3.0 * expected_radius_m * intrinsics.fx / max(cut_z_m - 2.0 * rad, 0.05) + r_px + 4
+    near = np.flatnonzero((us - cu) ** 2 + (vs - cv) ** 2 <= reach_px * reach_px)
+    if near.size < min_points:
+        return None
+    if near.size < us.size:
+        pts_m, us, vs = pts_m[near], us[near], vs[near]
+    else:
+        near = np.arange(us.size)
     for _ in range(iterations):
         sel = _band(pts_m, us, vs, centre, rad, intrinsics)
         if sel.sum() < min_points:
@@ -266,7 +283,7 @@ def fit_fruit_sphere(
         return None
     d = np.linalg.norm(pts_m[sel] - centre, axis=1)
     rms = float(np.sqrt(np.mean((d - rad) ** 2)))
-    return SphereFit(centre, float(rad), rms, np.flatnonzero(sel))
+    return SphereFit(centre, float(rad), rms, near[np.flatnonzero(sel)])
 
 
 def see_through_fraction(

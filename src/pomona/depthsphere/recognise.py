@@ -119,6 +119,10 @@ class DepthSphereParams:
         successive_step_mm: step of the successive cuts of adhered aggregates (default: the
             curve width, so the curves tile the aggregate's depth range).
         max_cut_depth_mm: the successive cuts stop this far behind the closest point (assumed).
+        max_cut_radius_factor: when set, the successive cuts stop already at this many fruit
+            radii (``fruit_radius_mm``) behind the closest point, if that is less than
+            ``max_cut_depth_mm`` (not in 000; see :func:`improved_params`): a fruit's curves
+            lie within 2R of its own nearest point (eq. 3 gives R_C' = 0 at L = 2R).
         merge_fraction: curves whose centres are closer than this × the larger curve radius are
             merged as one object (000 §3.3.3 "special position relations"; assumed 0.5).
         max_circle_rms: a passing curve is placed (merged, turned into a fruit) only if a circle
@@ -137,6 +141,11 @@ class DepthSphereParams:
         max_arc_radius_factor: see ``curve_test``.
         sphere_radius_range: see ``curve_test`` (factors of ``fruit_radius_mm``).
         max_sphere_rms_mm: see ``curve_test``.
+        max_sphere_rms_fraction: arc test only: when set, the sphere's RMS residual must also
+            be at most this fraction of its fitted radius (not in 000; see
+            :func:`improved_params`). A curled leaf bent into a cylinder or saddle that a sphere
+            roughly fits gives a small sphere with a large relative misfit (on the synthetic
+            isolated leaves RMS/radius 0.06–0.10, fruit ≤ 0.07 even under serious occlusion).
         max_see_through: arc test only: the largest fraction of the fitted sphere's silhouette
             (its inner ``see_through_shrink`` × radius disc) seen more than
             ``see_through_tol_mm`` behind its surface
@@ -147,6 +156,12 @@ class DepthSphereParams:
             silhouette (inner 90 %) without depth; a fruit facing the sensor inside the range
             returns depth over nearly all of it, occluder shadows and holes are small, while a
             sphere fitted to a curved isolated leaf has the empty background inside it.
+        sparse_support: arc test only: when set to (fraction, rms_fraction), a sphere whose
+            silhouette is more than ``fraction`` without depth (see ``max_invalid_fraction``)
+            must fit within ``rms_fraction`` × its radius (not in 000; see
+            :func:`improved_params`): curved leaves that pass the other tests are sparse (the
+            backdrop shows inside the would-be fruit) and misfit (RMS/radius ≥ 0.063 on the
+            synthetic leaves), sparse fruit under occlusion fit well (≤ 0.03).
         min_arcs: arc test only: a fruit needs arcs from at least this many successive cuts
             merged into it (concentric arcs, 000 §3.3.3's "special position relations").
     """
@@ -167,6 +182,7 @@ class DepthSphereParams:
     min_aggregate_px: int = 150
     successive_step_mm: float | None = None
     max_cut_depth_mm: float = 120.0
+    max_cut_radius_factor: float | None = None
     merge_fraction: float = 0.5
     max_circle_rms: float = 0.25
     radius_range_mm: tuple[float, float] | None = None
@@ -176,6 +192,8 @@ class DepthSphereParams:
     max_arc_radius_factor: float = 1.3
     sphere_radius_range: tuple[float, float] = (0.6, 1.6)
     max_sphere_rms_mm: float = 2.0
+    max_sphere_rms_fraction: float | None = None
+    sparse_support: tuple[float, float] | None = None
     max_see_through: float = 0.03
     see_through_tol_mm: float = 4.0
     see_through_shrink: float = 0.6
@@ -217,8 +235,19 @@ def improved_params(base: DepthSphereParams = PAPER_PARAMS) -> DepthSphereParams
     :mod:`~pomona.depthsphere.arcs`): a partial intersection curve is accepted if it is an arc
     of a circle a fruit of the expected size can cut, seen in at least two successive cuts, and
     the sphere fitted around it has a fruit's radius, fits the surface and is opaque (nothing
-    seen behind it) and supported by depth over its silhouette."""
-    return replace(base, all_successive=True, curve_test="arc")
+    seen behind it) and supported by depth over its silhouette, and whose misfit is small for
+    its size (RMS ≤ 0.075 × radius, which rejects curled leaves). The successive cuts stop 2R of
+    the variety behind the aggregate's closest point (a fruit's curves end 2R behind its own
+    front, eq. 3), not at ``max_cut_depth_mm``; a sparsely supported sphere must fit within
+    0.06 R (``sparse_support``)."""
+    return replace(
+        base,
+        all_successive=True,
+        curve_test="arc",
+        max_cut_radius_factor=2.0,
+        max_sphere_rms_fraction=0.075,
+        sparse_support=(0.12, 0.06),
+    )
 
 
 def successive_params(base: DepthSphereParams = PAPER_PARAMS) -> DepthSphereParams:
@@ -294,7 +323,8 @@ def _components(
     jump_footprints: float,
     min_points: int,
 ) -> tuple[I32, NDArray[np.int32], NDArray[np.int64]]:
-    """cv2 labels, their stats and the ids of the components kept (see cluster_aggregates)."""
+    """cv2 labels, the pixel count of every label and the ids of the components kept (see
+    cluster_aggregates)."""
     z = np.where(mask, depth_m, np.float32(0.0)).astype(np.float32, copy=False)
     thr = np.maximum(np.float32(jump_mm / 1000.0), z * np.float32(jump_footprints / fx_px))
     dx = cv2.absdiff(z[:, 1:], z[:, :-1]) > thr[:, 1:]
@@ -306,12 +336,12 @@ def _components(
     fg[:, :-1] &= ~dx
     fg[1:, :] &= ~dy
     fg[:-1, :] &= ~dy
-    _n, labels, stats, _ = cv2.connectedComponentsWithStats(
-        fg.view(np.uint8), connectivity=4, ltype=cv2.CV_32S
-    )
-    keep = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= min_points)
+    # labels only (OpenCV's statistics cost 5× the labelling); areas by one bincount
+    n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    areas = np.bincount(labels.reshape(-1)[np.flatnonzero(fg)], minlength=n)  # 0: background
+    keep = np.flatnonzero(areas >= min_points)
     keep = keep[keep > 0].astype(np.int64)
-    return np.asarray(labels, dtype=np.int32), np.asarray(stats, dtype=np.int32), keep
+    return np.asarray(labels, dtype=np.int32), areas.astype(np.int64), keep
 
 
 def cluster_aggregates(
@@ -330,7 +360,7 @@ def cluster_aggregates(
     Returns:
         (labels, n): (H, W) int32 labels 1..n, 0 for no aggregate.
     """
-    labels, stats, keep = _components(
+    labels, areas, keep = _components(
         depth_m,
         mask,
         fx_px=fx_px,
@@ -338,7 +368,7 @@ def cluster_aggregates(
         jump_footprints=jump_footprints,
         min_points=min_points,
     )
-    remap = np.zeros(stats.shape[0], dtype=np.int32)
+    remap = np.zeros(areas.size, dtype=np.int32)
     remap[keep] = np.arange(1, keep.size + 1, dtype=np.int32)
     out: I32 = remap[labels]
     return out, int(keep.size)
@@ -702,23 +732,34 @@ def _arc_domains_batch(
     """:func:`curve_domains` with the arc test for many cuts at once: the 8-connected domains of
     each cut ``(R_C, L_mm, pixel indices)`` are labelled per cut, and the arc features of all of
     them computed in one vectorised pass (same result as cut by cut)."""
-    labs, pixs, cut_of = [], [], []
-    offset = 0
-    for ci, (_rc, _l, part) in enumerate(cuts):
-        pu, pv = us[part], vs[part]
-        u0, v0 = int(pu.min()), int(pv.min())
-        img = np.zeros((int(pv.max()) - v0 + 1, int(pu.max()) - u0 + 1), dtype=np.uint8)
-        img[pv - v0, pu - u0] = 1
-        n, lab_img = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
-        labs.append(np.asarray(lab_img[pv - v0, pu - u0], dtype=np.int64) + offset - 1)
-        pixs.append(part)
-        cut_of.append(np.full(n - 1, ci, dtype=np.int64))
-        offset += n - 1
+    if not cuts:
+        return []
+    # label all cuts in one image: cut k's bounding box is tiled at its own column offset, one
+    # blank column apart, so 8-connected domains never join across cuts and the labels come
+    # out in raster order within each cut (as labelling cut by cut)
+    sizes = np.array([c[2].size for c in cuts], dtype=np.int64)
+    gpix = np.concatenate([c[2] for c in cuts])
+    starts = np.zeros(sizes.size, dtype=np.int64)
+    starts[1:] = np.cumsum(sizes)[:-1]
+    cid = np.repeat(np.arange(sizes.size), sizes)
+    pu, pv = us[gpix], vs[gpix]
+    u0 = np.minimum.reduceat(pu, starts)
+    v0 = np.minimum.reduceat(pv, starts)
+    tw = np.maximum.reduceat(pu, starts) - u0 + 2
+    th = np.maximum.reduceat(pv, starts) - v0 + 1
+    off = np.zeros(sizes.size, dtype=np.int64)
+    off[1:] = np.cumsum(tw)[:-1]
+    x = pu - u0[cid] + off[cid]
+    y = pv - v0[cid]
+    img = np.zeros((int(th.max()), int(tw.sum())), dtype=np.uint8)
+    img[y, x] = 1
+    n_lab, lab_img = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
+    offset = n_lab - 1
     if offset == 0:
         return []
-    glab = np.concatenate(labs)
-    gpix = np.concatenate(pixs)
-    gcut = np.concatenate(cut_of)
+    glab = np.asarray(lab_img[y, x], dtype=np.int64) - 1
+    gcut = np.zeros(offset, dtype=np.int64)
+    gcut[glab] = cid
     cnt = np.bincount(glab, minlength=offset)
     big = cnt >= max(arc.min_px, 6)
     if not big.any():
@@ -924,6 +965,11 @@ def _fruit_from_arcs(
         return None
     if fit.rms_m * 1000 > p.max_sphere_rms_mm:
         return None
+    if (
+        p.max_sphere_rms_fraction is not None
+        and fit.rms_m > p.max_sphere_rms_fraction * fit.radius_m
+    ):
+        return None
     st = see_through_fraction(
         depth,
         intr,
@@ -939,6 +985,10 @@ def _fruit_from_arcs(
     )
     if empty > p.max_invalid_fraction:
         return None
+    if p.sparse_support is not None:
+        sparse, frac = p.sparse_support
+        if empty > sparse and fit.rms_m > frac * fit.radius_m:
+            return None
     c = fit.center_m
     z = float(c[2])
     return _Fruit(
@@ -1063,7 +1113,7 @@ def recognise(
         sub = depth[::4, ::4][gate[::4, ::4]]
         z_med = float(np.median(sub if sub.size else depth[gate]))
         gate = remove_thin_branches(gate, width_px=p.branch_width_mm / 1000 * intrinsics.fx / z_med)
-    labels, stats, keep = _components(
+    labels, areas, keep = _components(
         depth,
         gate,
         fx_px=intrinsics.fx,
@@ -1075,7 +1125,17 @@ def recognise(
     dist_img = cut_distance_m(depth, intrinsics, mode=p.cut_mode)
     nmax_img = neighbour_max_distance(dist_img, labels) if p.curve == "contour" else None
     a_rule = _pixel_threshold(p, intrinsics)
-    counts = stats[keep, cv2.CC_STAT_AREA]
+    counts = areas[keep]
+    # the pixels of every kept aggregate, grouped by label (one stable sort of the labels)
+    kept = np.zeros(areas.size, dtype=bool)
+    kept[keep] = True
+    flat_idx = np.flatnonzero(kept[labels.reshape(-1)])
+    flat_lab = labels.reshape(-1)[flat_idx]
+    if areas.size <= 1 << 16:  # numpy sorts 16-bit keys by radix sort
+        flat_lab = flat_lab.astype(np.uint16)
+    by_label = flat_idx[np.argsort(flat_lab, kind="stable")]
+    label_start = np.zeros(areas.size + 1, dtype=np.int64)
+    label_start[1:] = np.cumsum(np.bincount(flat_lab, minlength=areas.size))
     isolated = split_isolated(counts, n0=p.n0_points)
     fruits: list[_Fruit] = []
     infos: list[AggregateInfo] = []
@@ -1084,18 +1144,18 @@ def recognise(
     step = p.step_mm / 1000
     arc_mode = p.curve_test == "arc"
     r_max_m = p.max_arc_radius_factor * p.fruit_radius_mm / 1000
+    max_cut_m = p.max_cut_depth_mm / 1000
+    if p.max_cut_radius_factor is not None:
+        max_cut_m = min(max_cut_m, p.max_cut_radius_factor * p.fruit_radius_mm / 1000)
 
     def max_radius_px(rc_m: float) -> float:
         return r_max_m * intrinsics.fx / rc_m
 
     for a in range(n_agg):
         lab_id = int(keep[a])
-        x0, y0, bw, bh = (int(x) for x in stats[lab_id, :4])
-        crop = labels[y0 : y0 + bh, x0 : x0 + bw]
-        lv, lu = np.nonzero(crop == lab_id)
-        vs = (lv + y0).astype(np.int32)
-        us = (lu + x0).astype(np.int32)
-        idx = vs.astype(np.intp) * w + us
+        idx = by_label[label_start[lab_id] : label_start[lab_id + 1]]
+        vs = (idx // w).astype(np.int32)
+        us = (idx % w).astype(np.int32)
         dist = dist_img[vs, us]
         i_a, r_a = closest_point(dist)
         single = bool(isolated[a]) and not p.all_successive
@@ -1107,7 +1167,7 @@ def recognise(
             first_depth_m=cut_l,
             step_m=step,
             width_m=width,
-            max_depth_m=cut_l if single else max(p.max_cut_depth_mm / 1000, cut_l),
+            max_depth_m=cut_l if single else max(max_cut_m, cut_l),
             e0=p.e0,
             min_px=p.arc.min_px if arc_mode else a_rule,
             neighbour_max=None if nmax_img is None else nmax_img[vs, us],
@@ -1126,8 +1186,12 @@ def recognise(
                     zs,
                 ]
             )
+            if arc_mode:  # strongest first, so a weaker curve group of a found fruit is skipped
+                groups.sort(key=lambda g: -sum(d.pixel_count for d in g))
             for g in groups:
                 if arc_mode:
+                    if _inside_found(g, fruits[n_before:]):
+                        continue
                     f = _fruit_from_arcs(g, pts, us, vs, intrinsics, a + 1, p, depth)
                 else:
                     f = _fruit_from_group(g, pts, dist, us, vs, intrinsics, a + 1)
@@ -1152,10 +1216,20 @@ def recognise(
             )
     dets = _detections(_dedupe(fruits), (h, w))
     if debug:
-        remap = np.zeros(stats.shape[0], dtype=np.int32)
+        remap = np.zeros(areas.size, dtype=np.int32)
         remap[keep] = np.arange(1, n_agg + 1, dtype=np.int32)
         return DepthSphereDebug(dets, gate, remap[labels], tuple(infos), p)
     return dets
+
+
+def _inside_found(group: list[CurveDomain], found: list[_Fruit], frac: float = 0.5) -> bool:
+    """Whether the group's largest circle is centred within ``frac`` of the silhouette radius
+    of a fruit already found in the aggregate: a second curve group of that fruit, which
+    :func:`_dedupe` would drop (skipping it saves its sphere fit)."""
+    u, v, _r = max(group, key=lambda d: d.circle_px[2]).circle_px
+    return any(
+        math.hypot(u - f.center_px[0], v - f.center_px[1]) <= frac * f.radius_px for f in found
+    )
 
 
 def _dedupe(fruits: list[_Fruit], overlap: float = 0.5) -> list[_Fruit]:
