@@ -97,6 +97,10 @@ def test_checkpoint_header(trained: Any) -> None:
     assert ck["epoch"] == 3
     assert ck["optimizer"] is not None
     assert ck["meta"]["model_options"]["anchor_sizes"][0][0] == 16
+    best = load_checkpoint(trained.best)  # weights only: no optimizer state to carry around
+    assert best["optimizer"] is None
+    assert best["state_dict"].keys() == ck["state_dict"].keys()
+    assert trained.best.stat().st_size < trained.last.stat().st_size
 
 
 def test_resume_continues_exactly(tmp_path: Path, frames: list[LabeledFrame]) -> None:

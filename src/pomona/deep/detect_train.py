@@ -23,7 +23,6 @@ import csv
 import json
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -456,8 +455,14 @@ def train_detector(
                 epoch=epoch + 1,
                 extra={"train_state": train_state},
             )
-            if improved or not best_path.exists():
-                shutil.copyfile(last, best_path)
+            if improved or not best_path.exists():  # weights only: a third of last.pt's size
+                modelfile.save_checkpoint(
+                    best_path,
+                    head,
+                    model.state_dict(),
+                    epoch=epoch + 1,
+                    extra={"train_state": train_state},
+                )
             _write_logs(out, history)
             if on_epoch is not None:
                 on_epoch(record)
