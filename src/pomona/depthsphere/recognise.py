@@ -641,6 +641,23 @@ def successive_cuts(
     a number or a function of the cut's depth-sphere radius R_C (metres). With ``arc`` the
     domains get the arc test (:func:`curve_domains`), circles up to ``max_radius_px(R_C)``;
     ``keep_failed=False`` then returns only the passing domains (faster)."""
+
+    def cut_domains(k: int, rc: float, part: NDArray[np.intp]) -> list[CurveDomain]:
+        """The curve domains of cut ``k`` (radius ``rc``) on the points ``part``."""
+        a_min = min_px(rc) if callable(min_px) else int(min_px)
+        if part.size < a_min:
+            return []
+        return curve_domains(
+            us[part],
+            vs[part],
+            e0=e0,
+            min_px=a_min,
+            cut_radius_m=rc,
+            cut_depth_mm=(first_depth_m + k * step_m) * 1000,
+            arc=arc,
+            max_radius_px=math.inf if max_radius_px is None else max_radius_px(rc),
+        )
+
     out: list[CurveDomain] = []
     n_cuts = max(math.floor((max_depth_m - first_depth_m) / step_m + 1e-9) + 1, 1)
     d_max = float(distance.max())
@@ -674,49 +691,18 @@ def successive_cuts(
             return _arc_domains_batch(us, vs, cuts, arc, max_radius_px, keep_failed=keep_failed)
         for k in range(n_cuts):
             part = pix[bounds[k] : bounds[k + 1]]
-            if part.size == 0:
-                continue
-            rc = base + k * step_m
-            a_min = min_px(rc) if callable(min_px) else int(min_px)
-            if part.size < a_min:
-                continue
-            out.extend(
-                curve_domains(
-                    us[part],
-                    vs[part],
-                    e0=e0,
-                    min_px=a_min,
-                    cut_radius_m=rc,
-                    cut_depth_mm=(first_depth_m + k * step_m) * 1000,
-                    arc=arc,
-                    max_radius_px=math.inf if max_radius_px is None else max_radius_px(rc),
-                )
-            )
+            if part.size:
+                out.extend(cut_domains(k, base + k * step_m, part))
         return out
     for k in range(n_cuts):
         rc = r_a + first_depth_m + k * step_m
         if rc > d_max:
             break
-        a_min = min_px(rc) if callable(min_px) else int(min_px)
         if neighbour_max is not None:
             on = contour_pixels(distance, neighbour_max, radius=rc)
         else:
             on = cut_band(distance, radius=rc, width=width_m)
-        part = np.flatnonzero(on)
-        if part.size < a_min:
-            continue
-        out.extend(
-            curve_domains(
-                us[part],
-                vs[part],
-                e0=e0,
-                min_px=a_min,
-                cut_radius_m=rc,
-                cut_depth_mm=(first_depth_m + k * step_m) * 1000,
-                arc=arc,
-                max_radius_px=math.inf if max_radius_px is None else max_radius_px(rc),
-            )
-        )
+        out.extend(cut_domains(k, rc, np.flatnonzero(on)))
     return out
 
 
