@@ -269,23 +269,32 @@ def evaluate_pairs(
 ) -> dict[str, float]:
     """Pooled pixel precision / recall / F1 / IoU of the ``fruit_name`` class (pixels labelled
     :data:`IGNORE_LABEL` are not counted) of ``segmenter.segment`` on ``pairs``."""
-    from pomona.evaluate import pixel_metrics
-
     names = list(label_names)
     fid = names.index(fruit_name) if fruit_name in names else 1
     preds, truths = [], []
     for rgb, lab in pairs:
         preds.append(np.asarray(segmenter.segment(rgb), dtype=np.int64).ravel())
         truths.append(np.asarray(lab, dtype=np.int64).ravel())
+    scores, _ = class_pixel_scores(np.concatenate(preds), np.concatenate(truths), names, fid)
+    return scores
+
+
+def class_pixel_scores(
+    pred: NDArray[np.int64], truth: NDArray[np.int64], names: Sequence[str], class_id: int
+) -> tuple[dict[str, float], int]:
+    """Pixel precision / recall / F1 / IoU of class ``class_id`` (pixels labelled
+    :data:`IGNORE_LABEL` in ``truth`` are not counted), and the number of pixels scored."""
+    from pomona.evaluate import pixel_metrics
+
     pm = pixel_metrics(
-        np.concatenate(preds),
-        np.concatenate(truths),
+        pred,
+        truth,
         class_ids=list(range(len(names))),
-        class_names=names,
+        class_names=list(names),
         ignore_label=IGNORE_LABEL,
     )
-    c = pm.classes[fid]
-    return {"precision": c.precision, "recall": c.recall, "f1": c.f1, "iou": c.iou}
+    c = pm.classes[class_id]
+    return {"precision": c.precision, "recall": c.recall, "f1": c.f1, "iou": c.iou}, pm.n_pixels
 
 
 # -- training -------------------------------------------------------------------------------------

@@ -37,9 +37,8 @@ def evaluate_segmenter(
     """Fruit pixel P/R/F1/IoU of ``model`` (a :class:`~pomona.deep.modelfile.SegmenterModel`)
     over ``dataset`` (a :class:`pomona.io.Dataset` or a sequence of labelled frames); see the
     module docstring for which pixels are scored."""
-    from pomona.deep.segment_train import IGNORE_LABEL, fruit_pairs
+    from pomona.deep.segment_train import IGNORE_LABEL, class_pixel_scores, fruit_pairs
     from pomona.deep.threestage import field_pairs
-    from pomona.evaluate import pixel_metrics
 
     names = list(model.label_names)
     fruit_id = names.index("fruit") if "fruit" in names else 1
@@ -75,36 +74,24 @@ def evaluate_segmenter(
         t = np.where(
             t == IGNORE_LABEL, IGNORE_LABEL, np.where(t == 1, fruit_id, 0 if fruit_id else 1)
         )
-        pm = pixel_metrics(
-            pred, t, class_ids=list(range(len(names))), class_names=names, ignore_label=IGNORE_LABEL
-        )
-        c = pm.classes[fruit_id]
-        per_image.append({"precision": c.precision, "recall": c.recall, "f1": c.f1, "iou": c.iou})
+        per_image.append(class_pixel_scores(pred, t, names, fruit_id)[0])
         preds.append(pred.ravel())
         truths.append(t.ravel())
     if not preds:
         raise InputError(
             "dataset", "frames with colour and pixel truth (semantic maps or masks)", "none"
         )
-    pm = pixel_metrics(
-        np.concatenate(preds),
-        np.concatenate(truths),
-        class_ids=list(range(len(names))),
-        class_names=names,
-        ignore_label=IGNORE_LABEL,
+    pooled, n_pixels = class_pixel_scores(
+        np.concatenate(preds), np.concatenate(truths), names, fruit_id
     )
-    c = pm.classes[fruit_id]
     mean = {
         k: float(np.mean([r[k] for r in per_image])) for k in ("precision", "recall", "f1", "iou")
     }
     return {
-        "precision": c.precision,
-        "recall": c.recall,
-        "f1": c.f1,
-        "iou": c.iou,
+        **pooled,
         "per_image": mean,
         "n_frames": len(preds),
-        "n_pixels": pm.n_pixels,
+        "n_pixels": n_pixels,
         "frames_skipped": skipped,
         "scored": sorted(modes),
         "ms_per_frame": 1000.0 * seconds / len(preds),
