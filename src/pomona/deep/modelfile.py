@@ -125,7 +125,12 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         data = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # a truncated or foreign file
-        raise DataFileError(p, f"cannot read as a torch checkpoint: {exc}") from None
+        detail = f"{type(exc).__name__}: {exc}"
+        raise DataFileError(
+            p,
+            "not a readable torch checkpoint (expected a .pt file written by "
+            f"`pomona train` or torch.save; {detail})",
+        ) from None
     return _check_header(data, p)
 
 
