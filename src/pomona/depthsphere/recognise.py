@@ -46,7 +46,7 @@ from pomona.depthsphere.arcs import (
     arc_features,
     arc_passes,
     fit_fruit_sphere,
-    see_through_fraction,
+    silhouette_fractions,
 )
 from pomona.errors import InputError, describe_array
 
@@ -314,6 +314,57 @@ def remove_thin_branches(mask: B, *, width_px: float) -> B:
     return out
 
 
+def _window(mask: B, *, pad: int) -> tuple[int, int, int, int]:
+    """``(v0, v1, u0, u1)``: the bounding box of ``mask`` grown by ``pad`` pixels, clipped to
+    the image (a 1×1 window for an empty mask)."""
+    x, y, bw, bh = cv2.boundingRect(mask.view(np.uint8))
+    if bw == 0 or bh == 0:
+        return 0, 1, 0, 1
+    h, w = mask.shape
+    return max(y - pad, 0), min(y + bh + pad, h), max(x - pad, 0), min(x + bw + pad, w)
+
+
+def _components_z(
+    depth_m: F32,
+    mask: B,
+    *,
+    fx_px: float,
+    jump_mm: float,
+    jump_footprints: float,
+    min_points: int,
+) -> tuple[I32, NDArray[np.int64], NDArray[np.int64], NDArray[np.intp], NDArray[np.int32], F32]:
+    """:func:`_components`, the flat indices of the labelled pixels with their labels, and z on
+    the labelled pixels, 0 elsewhere (the input of :func:`neighbour_max_distance` for plane
+    cuts)."""
+    z = np.where(mask, depth_m, np.float32(0.0)).astype(np.float32, copy=False)
+    thr = z * np.float32(jump_footprints / fx_px)
+    np.maximum(thr, np.float32(jump_mm / 1000.0), out=thr)
+    dx = cv2.absdiff(z[:, 1:], z[:, :-1]) > thr[:, 1:]
+    dx &= mask[:, 1:]
+    dx &= mask[:, :-1]
+    dy = cv2.absdiff(z[1:, :], z[:-1, :]) > thr[1:, :]
+    dy &= mask[1:, :]
+    dy &= mask[:-1, :]
+    fg = mask.copy()
+    np.logical_not(dx, out=dx)
+    np.logical_not(dy, out=dy)
+    fg[:, 1:] &= dx
+    fg[:, :-1] &= dx
+    fg[1:, :] &= dy
+    fg[:-1, :] &= dy
+    # labels only (OpenCV's statistics cost 5× the labelling); areas by one bincount
+    n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    fg_idx = np.flatnonzero(fg)
+    fg_lab = labels.reshape(-1)[fg_idx]
+    areas = np.bincount(fg_lab, minlength=n)  # 0: background
+    keep = np.flatnonzero(areas >= min_points)
+    keep = keep[keep > 0].astype(np.int64)
+    np.logical_not(fg, out=fg)
+    z[fg] = 0.0
+    lab_fg: NDArray[np.int32] = np.asarray(fg_lab, dtype=np.int32)
+    return np.asarray(labels, dtype=np.int32), areas.astype(np.int64), keep, fg_idx, lab_fg, z
+
+
 def _components(
     depth_m: F32,
     mask: B,
@@ -322,26 +373,18 @@ def _components(
     jump_mm: float,
     jump_footprints: float,
     min_points: int,
-) -> tuple[I32, NDArray[np.int32], NDArray[np.int64]]:
+) -> tuple[I32, NDArray[np.int64], NDArray[np.int64]]:
     """cv2 labels, the pixel count of every label and the ids of the components kept (see
     cluster_aggregates)."""
-    z = np.where(mask, depth_m, np.float32(0.0)).astype(np.float32, copy=False)
-    thr = np.maximum(np.float32(jump_mm / 1000.0), z * np.float32(jump_footprints / fx_px))
-    dx = cv2.absdiff(z[:, 1:], z[:, :-1]) > thr[:, 1:]
-    dx &= mask[:, 1:] & mask[:, :-1]
-    dy = cv2.absdiff(z[1:, :], z[:-1, :]) > thr[1:, :]
-    dy &= mask[1:, :] & mask[:-1, :]
-    fg = mask.copy()
-    fg[:, 1:] &= ~dx
-    fg[:, :-1] &= ~dx
-    fg[1:, :] &= ~dy
-    fg[:-1, :] &= ~dy
-    # labels only (OpenCV's statistics cost 5× the labelling); areas by one bincount
-    n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
-    areas = np.bincount(labels.reshape(-1)[np.flatnonzero(fg)], minlength=n)  # 0: background
-    keep = np.flatnonzero(areas >= min_points)
-    keep = keep[keep > 0].astype(np.int64)
-    return np.asarray(labels, dtype=np.int32), areas.astype(np.int64), keep
+    labels, areas, keep, _, _, _ = _components_z(
+        depth_m,
+        mask,
+        fx_px=fx_px,
+        jump_mm=jump_mm,
+        jump_footprints=jump_footprints,
+        min_points=min_points,
+    )
+    return labels, areas, keep
 
 
 def cluster_aggregates(
@@ -803,6 +846,181 @@ def _arc_domains_batch(
     return out
 
 
+def _label_tiles(
+    pu: NDArray[np.int64], pv: NDArray[np.int64], t_start: NDArray[np.intp], tix: NDArray[np.intp]
+) -> tuple[int, NDArray[np.int64]]:
+    """8-connected domains of many pixel sets ("tiles") at once: the pixels ``(pu, pv)``, tile
+    after tile (tile ``tix[i]``, starting at ``t_start``), are drawn into one image, each tile
+    moved from its bounding box into a shelf of tiles (tallest first), one blank column and at
+    least one blank row from the others, and labelled by one ``cv2.connectedComponents``.
+
+    Domains never join across tiles, and within a tile the labels come in the order that
+    labelling the tile alone gives: OpenCV's 8-connected labelling scans 2×2 blocks, so every
+    shelf starts on an even row (a tile starting on an odd row can order two domains that start
+    on neighbouring rows the other way round).
+
+    Returns:
+        (number of domains n, the domain 0..n−1 of each pixel).
+    """
+    tu0 = np.minimum.reduceat(pu, t_start)
+    tv0 = np.minimum.reduceat(pv, t_start)
+    tw = np.maximum.reduceat(pu, t_start) - tu0 + 2  # one blank column after each tile
+    th = np.maximum.reduceat(pv, t_start) - tv0 + 1
+    n_t = int(t_start.size)
+    by_h = np.argsort(-th, kind="stable")
+    cum = np.cumsum(tw[by_h]) - tw[by_h]
+    shelf_w = max(int(tw.max()), int(2.0 * math.sqrt(float((tw * (th + 1)).sum()))))
+    shelf = cum // shelf_w
+    first = np.flatnonzero(np.r_[True, shelf[1:] != shelf[:-1]])
+    shelf_h = th[by_h][first] + 1
+    shelf_h += shelf_h % 2  # even heights: every shelf starts on an even row
+    shelf_y = np.cumsum(shelf_h) - shelf_h
+    sid = np.repeat(np.arange(first.size), np.diff(np.r_[first, by_h.size]))
+    xoff = np.empty(n_t, dtype=np.int64)
+    yoff = np.empty(n_t, dtype=np.int64)
+    xoff[by_h] = cum - cum[first][sid]
+    yoff[by_h] = shelf_y[sid]
+    x = pu - tu0[tix] + xoff[tix]
+    y = pv - tv0[tix] + yoff[tix]
+    img = np.zeros((int(shelf_h.sum()), int((xoff + tw).max())), dtype=np.uint8)
+    img[y, x] = 1
+    n_lab, lab_img = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
+    return int(n_lab) - 1, np.asarray(lab_img[y, x], dtype=np.int64) - 1
+
+
+def _arc_domains_all(
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    distance: F32,
+    neighbour_max: F32,
+    seg_start: NDArray[np.int64],
+    n_cuts: NDArray[np.int64],
+    *,
+    first_depth_m: float,
+    step_m: float,
+    arc: ArcTest,
+    r_max_m: float,
+    fx_px: float,
+    keep_failed: bool,
+) -> list[list[CurveDomain]]:
+    """:func:`successive_cuts` with contour curves and the arc test for every aggregate of a
+    frame at once: the same domains, in the same order, as cutting aggregate by aggregate.
+
+    Args:
+        us, vs, distance, neighbour_max: every aggregate's pixels (full-frame pixel
+            coordinates), distance D and the largest D of its 4-neighbourhood, aggregate after
+            aggregate (aggregate ``a`` is ``seg_start[a]:seg_start[a + 1]``).
+        n_cuts: cuts of each aggregate (all > 1).
+        r_max_m: the largest circle a fruit can cut (eq. 3), metres; the pixel bound at a cut of
+            radius R_C is ``r_max_m · f / R_C`` as in :func:`recognise`.
+
+    Returns:
+        Per aggregate, its curve domains (only the passing ones unless ``keep_failed``).
+    """
+    n_agg = int(seg_start.size - 1)
+    out: list[list[CurveDomain]] = [[] for _ in range(n_agg)]
+    seg = np.repeat(np.arange(n_agg, dtype=np.int64), np.diff(seg_start))
+    r_a = np.minimum.reduceat(distance, seg_start[:-1]).astype(np.float64)  # closest point A
+    base = r_a + first_depth_m
+    b_pix = base[seg]
+    # every pixel is on the curves of the cuts R_C with D ≤ R_C < max D(neighbours)
+    lo = np.maximum(np.ceil((distance.astype(np.float64) - b_pix) / step_m), 0)
+    hi = np.minimum(
+        np.ceil((neighbour_max.astype(np.float64) - b_pix) / step_m) - 1, n_cuts[seg] - 1
+    )
+    reps = np.maximum(hi - lo + 1, 0).astype(np.int64)
+    src = np.flatnonzero(reps)
+    if src.size == 0:
+        return out
+    reps_s = reps[src]
+    pix = np.repeat(src, reps_s)
+    start = np.repeat(np.cumsum(reps_s) - reps_s, reps_s)
+    ks = np.repeat(lo[src].astype(np.int64), reps_s) + (np.arange(pix.size) - start)
+    nc = int(n_cuts.max())
+    tile = seg[pix] * nc + ks  # one tile per (aggregate, cut)
+    n_tiles = n_agg * nc
+    tile_px = np.bincount(tile, minlength=n_tiles)
+    use = tile_px[tile] >= arc.min_px  # smaller cuts hold no arc
+    pix, tile = pix[use], tile[use]
+    if pix.size == 0:
+        return out
+    key = tile.astype(np.uint16) if n_tiles <= 1 << 16 else tile
+    order = np.argsort(key, kind="stable")  # by tile, each tile's pixels in raster order
+    pix, tile = pix[order], tile[order]
+    t_start = np.flatnonzero(np.r_[True, tile[1:] != tile[:-1]])
+    t_id = tile[t_start]
+    n_t = int(t_start.size)
+    t_size = np.diff(np.r_[t_start, tile.size])
+    tix = np.repeat(np.arange(n_t), t_size)
+    pu, pv = us[pix].astype(np.int64), vs[pix].astype(np.int64)
+    n_lab, glab = _label_tiles(pu, pv, t_start, tix)
+    if n_lab == 0:
+        return out
+    gtile = np.zeros(n_lab, dtype=np.int64)
+    gtile[glab] = tix
+    cnt = np.bincount(glab, minlength=n_lab)
+    big = np.flatnonzero(cnt >= max(arc.min_px, 6))
+    if big.size == 0:
+        return out
+    # domains ordered by tile (aggregate, then cut), then label (raster order in the tile)
+    dom = big[np.lexsort((big, gtile[big]))]
+    m = int(dom.size)
+    remap = np.full(n_lab, -1, dtype=np.int64)
+    remap[dom] = np.arange(m)
+    lab_all = remap[glab]
+    keep = lab_all >= 0
+    lab = lab_all[keep].astype(np.intp)
+    dpix = pix[keep]
+    d_tile = t_id[gtile[dom]]
+    d_agg = d_tile // nc
+    d_k = d_tile % nc
+    fu = us[dpix].astype(np.float64)
+    fv = vs[dpix].astype(np.float64)
+    c = np.bincount(lab, minlength=m).astype(np.float64)
+    mu = np.bincount(lab, fu, m) / c
+    mv = np.bincount(lab, fv, m) / c
+    du, dv = fu - mu[lab], fv - mv[lab]
+    ecc = eccentricity_from_moments(
+        np.bincount(lab, du * du, m) / c,
+        np.bincount(lab, dv * dv, m) / c,
+        np.bincount(lab, du * dv, m) / c,
+    )
+    feats = arc_features(lab, fu, fv, m, inlier_px=arc.inlier_px)
+    rc = base[d_agg] + d_k.astype(np.float64) * step_m
+    rmax = r_max_m * fx_px / rc
+    ok = arc_passes(feats, arc, max_radius_px=rmax)
+    l_mm = (first_depth_m + d_k.astype(np.float64) * step_m) * 1000
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(m + 1)).tolist()
+    # Python floats once per array (float(x[k]) per domain is the slow part here)
+    rc_l, l_mm_l, ecc_l = rc.tolist(), l_mm.tolist(), ecc.tolist()
+    mu_l, mv_l, cnt_l = mu.tolist(), mv.tolist(), c.astype(np.int64).tolist()
+    cu_l, cv_l, r_l = feats.center_u.tolist(), feats.center_v.tolist(), feats.radius_px.tolist()
+    rms_l, span_l = feats.rms_px.tolist(), feats.span_deg.tolist()
+    n_in_l, ok_l, agg_l = feats.n_inliers.astype(np.int64).tolist(), ok.tolist(), d_agg.tolist()
+    for k in range(m) if keep_failed else np.flatnonzero(ok).tolist():
+        idx = order[bounds[k] : bounds[k + 1]]
+        if ok_l[k]:
+            idx = idx[feats.inlier[idx]]
+        sel = dpix[idx]
+        out[agg_l[k]].append(
+            CurveDomain(
+                cut_radius_m=rc_l[k],
+                cut_depth_mm=l_mm_l[k],
+                pixel_count=n_in_l[k] if ok_l[k] else cnt_l[k],
+                eccentricity=ecc_l[k],
+                centroid_px=(mu_l[k], mv_l[k]),
+                circle_px=(cu_l[k], cv_l[k], r_l[k]),
+                circle_rms_px=rms_l[k],
+                passed=ok_l[k],
+                us=us[sel],
+                vs=vs[sel],
+                span_deg=span_l[k],
+            )
+        )
+    return out
+
+
 def _merge(domains: list[CurveDomain], frac: float, max_rms: float) -> list[list[CurveDomain]]:
     """Group the passing curves of one object (000 §3.3.3 "special position relations"): taken
     in order of cutting depth, a curve joins the first group whose first curve has nearly the
@@ -956,19 +1174,17 @@ def _fruit_from_arcs(
         and fit.rms_m > p.max_sphere_rms_fraction * fit.radius_m
     ):
         return None
-    st = see_through_fraction(
+    st, empty = silhouette_fractions(
         depth,
         intr,
         fit.center_m,
         fit.radius_m,
         shrink=p.see_through_shrink,
         tol_m=p.see_through_tol_mm / 1000,
+        invalid_shrink=0.9,
     )
     if st > p.max_see_through:
         return None
-    empty = see_through_fraction(
-        depth, intr, fit.center_m, fit.radius_m, shrink=0.9, tol_m=math.inf, count_invalid=True
-    )
     if empty > p.max_invalid_fraction:
         return None
     if p.sparse_support is not None:
@@ -1095,33 +1311,56 @@ def recognise(
     p = params
     h, w = depth.shape
     gate = range_gate(depth, range_m=p.range_m)
+    # every later step works on the window of the gated pixels (padded for the opening), which
+    # gives the same result as on the full frame (nothing outside it is gated)
+    width_px = 0.0
     if gate.any():
         sub = depth[::4, ::4][gate[::4, ::4]]
         z_med = float(np.median(sub if sub.size else depth[gate]))
-        gate = remove_thin_branches(gate, width_px=p.branch_width_mm / 1000 * intrinsics.fx / z_med)
-    labels, areas, keep = _components(
-        depth,
-        gate,
+        width_px = p.branch_width_mm / 1000 * intrinsics.fx / z_med
+    v0, v1, u0, u1 = _window(gate, pad=round(width_px) // 2 + 2)
+    gate_c = np.ascontiguousarray(gate[v0:v1, u0:u1])
+    depth_c = depth[v0:v1, u0:u1]
+    if width_px > 0:
+        gate_c = remove_thin_branches(gate_c, width_px=width_px)
+    labels, areas, keep, fg_idx, fg_lab, z_fg = _components_z(
+        depth_c,
+        gate_c,
         fx_px=intrinsics.fx,
         jump_mm=p.jump_mm,
         jump_footprints=p.jump_footprints,
         min_points=p.min_aggregate_px,
     )
+    wc = u1 - u0
     n_agg = int(keep.size)
-    dist_img = cut_distance_m(depth, intrinsics, mode=p.cut_mode)
-    nmax_img = neighbour_max_distance(dist_img, labels) if p.curve == "contour" else None
-    a_rule = _pixel_threshold(p, intrinsics)
+    nmax_img: F32 | None = None
+    if p.cut_mode == "plane":
+        dist_c = depth_c
+        if p.curve == "contour":  # neighbour_max_distance(dist_c, labels), z_fg is its input
+            nmax_img = np.asarray(cv2.dilate(z_fg, _CROSS), dtype=np.float32)
+    else:
+        dist_c = np.multiply(depth_c, _ray_norm(intrinsics)[v0:v1, u0:u1], dtype=np.float32)
+        if p.curve == "contour":
+            nmax_img = neighbour_max_distance(dist_c, labels)
     counts = areas[keep]
     # the pixels of every kept aggregate, grouped by label (one stable sort of the labels)
     kept = np.zeros(areas.size, dtype=bool)
     kept[keep] = True
-    flat_idx = np.flatnonzero(kept[labels.reshape(-1)])
-    flat_lab = labels.reshape(-1)[flat_idx]
+    sel = kept[fg_lab]
+    flat_idx = fg_idx[sel]
+    flat_lab = fg_lab[sel]
     if areas.size <= 1 << 16:  # numpy sorts 16-bit keys by radix sort
         flat_lab = flat_lab.astype(np.uint16)
     by_label = flat_idx[np.argsort(flat_lab, kind="stable")]
     label_start = np.zeros(areas.size + 1, dtype=np.int64)
     label_start[1:] = np.cumsum(np.bincount(flat_lab, minlength=areas.size))
+    seg_start = np.zeros(n_agg + 1, dtype=np.int64)
+    seg_start[1:] = np.cumsum(counts)
+    all_vs = (by_label // wc).astype(np.int32)
+    all_us = (by_label % wc).astype(np.int32)
+    all_dist = dist_c[all_vs, all_us]
+    all_us += u0
+    all_vs += v0
     isolated = split_isolated(counts, n0=p.n0_points)
     fruits: list[_Fruit] = []
     infos: list[AggregateInfo] = []
@@ -1129,38 +1368,59 @@ def recognise(
     width = p.curve_width_mm / 1000
     step = p.step_mm / 1000
     arc_mode = p.curve_test == "arc"
+    a_rule = _pixel_threshold(p, intrinsics)
     r_max_m = p.max_arc_radius_factor * p.fruit_radius_mm / 1000
     max_cut_m = p.max_cut_depth_mm / 1000
     if p.max_cut_radius_factor is not None:
         max_cut_m = min(max_cut_m, p.max_cut_radius_factor * p.fruit_radius_mm / 1000)
+    max_depth = np.where(isolated & (not p.all_successive), cut_l, max(max_cut_m, cut_l))
+    n_cuts = np.maximum(np.floor((max_depth - cut_l) / step + 1e-9).astype(np.int64) + 1, 1)
 
     def max_radius_px(rc_m: float) -> float:
         return r_max_m * intrinsics.fx / rc_m
 
-    for a in range(n_agg):
-        lab_id = int(keep[a])
-        idx = by_label[label_start[lab_id] : label_start[lab_id + 1]]
-        vs = (idx // w).astype(np.int32)
-        us = (idx % w).astype(np.int32)
-        dist = dist_img[vs, us]
-        i_a, r_a = closest_point(dist)
-        single = bool(isolated[a]) and not p.all_successive
-        domains = successive_cuts(
-            us,
-            vs,
-            dist,
-            r_a=r_a,
+    batched: list[list[CurveDomain]] | None = None
+    if arc_mode and nmax_img is not None and n_agg and bool((n_cuts > 1).all()):
+        # the arc test on every cut of every aggregate at once (same domains as successive_cuts)
+        batched = _arc_domains_all(
+            all_us,
+            all_vs,
+            all_dist,
+            nmax_img[all_vs - v0, all_us - u0],
+            seg_start,
+            n_cuts,
             first_depth_m=cut_l,
             step_m=step,
-            width_m=width,
-            max_depth_m=cut_l if single else max(max_cut_m, cut_l),
-            e0=p.e0,
-            min_px=p.arc.min_px if arc_mode else a_rule,
-            neighbour_max=None if nmax_img is None else nmax_img[vs, us],
-            arc=p.arc if arc_mode else None,
-            max_radius_px=max_radius_px,
+            arc=p.arc,
+            r_max_m=r_max_m,
+            fx_px=intrinsics.fx,
             keep_failed=debug,
         )
+    for a in range(n_agg):
+        s0, s1 = int(seg_start[a]), int(seg_start[a + 1])
+        if batched is not None and not debug and sum(d.passed for d in batched[a]) < p.min_arcs:
+            continue  # no group of min_arcs passing curves, so no fruit (_fruit_from_arcs)
+        us, vs, dist = all_us[s0:s1], all_vs[s0:s1], all_dist[s0:s1]
+        i_a, r_a = closest_point(dist)
+        if batched is not None:
+            domains = batched[a]
+        else:
+            domains = successive_cuts(
+                us,
+                vs,
+                dist,
+                r_a=r_a,
+                first_depth_m=cut_l,
+                step_m=step,
+                width_m=width,
+                max_depth_m=float(max_depth[a]),
+                e0=p.e0,
+                min_px=p.arc.min_px if arc_mode else a_rule,
+                neighbour_max=None if nmax_img is None else nmax_img[vs - v0, us - u0],
+                arc=p.arc if arc_mode else None,
+                max_radius_px=max_radius_px,
+                keep_failed=debug,
+            )
         n_before = len(fruits)
         groups = _merge(domains, p.merge_fraction, p.max_circle_rms)
         if groups:
@@ -1187,7 +1447,8 @@ def recognise(
                     p.radius_range_mm[0] <= f.radius_mm <= p.radius_range_mm[1]
                 ):
                     continue
-                fruits.append(replace(f, mask_idx=idx[f.mask_idx]))
+                mask_idx = vs[f.mask_idx].astype(np.intp) * w + us[f.mask_idx]
+                fruits.append(replace(f, mask_idx=mask_idx))
         if debug:
             infos.append(
                 AggregateInfo(
@@ -1204,7 +1465,11 @@ def recognise(
     if debug:
         remap = np.zeros(areas.size, dtype=np.int32)
         remap[keep] = np.arange(1, n_agg + 1, dtype=np.int32)
-        return DepthSphereDebug(dets, gate, remap[labels], tuple(infos), p)
+        full_labels = np.zeros((h, w), dtype=np.int32)
+        full_labels[v0:v1, u0:u1] = remap[labels]
+        full_gate = np.zeros((h, w), dtype=bool)
+        full_gate[v0:v1, u0:u1] = gate_c
+        return DepthSphereDebug(dets, full_gate, full_labels, tuple(infos), p)
     return dets
 
 
@@ -1252,10 +1517,14 @@ def _detections(fruits: list[_Fruit], shape_hw: tuple[int, int]) -> Detections:
         }
         return Detections(det.xyxy_px, masks=det.masks, data=data)
     masks = np.zeros((len(fruits), h * w), dtype=bool)
+    boxes = np.zeros((len(fruits), 4))
     for i, f in enumerate(fruits):
         masks[i, f.mask_idx] = True
-    return Detections.from_masks(
-        masks.reshape(len(fruits), h, w),
+        rows, cols = np.divmod(f.mask_idx, w)  # the tight box of mask_box_xyxy_px
+        boxes[i] = (cols.min() - 0.5, rows.min() - 0.5, cols.max() + 0.5, rows.max() + 0.5)
+    return Detections(
+        boxes,
+        masks=masks.reshape(len(fruits), h, w),
         scores=np.array([1.0 - f.eccentricity for f in fruits]),
         data={
             "center_px": np.array([f.center_px for f in fruits]),
