@@ -23,6 +23,8 @@ _SHORT = (
     ("+pyramid", "+pyr"),
     ("+sphere", "+sph"),
     ("+blur3", "+b3"),
+    ("+silhouette", "+sil"),
+    ("+clahe", "+clh"),
 )
 
 
@@ -77,7 +79,8 @@ def _show_eval(r: dict[str, Any]) -> None:
     out.print(
         "A1 = Algorithm 1 (002's proposed method), +sub sub-pixel parabola, +lr left–right "
         "check, +pyr coarse-to-fine, +mref masked ±6 px refinement, +mncc masked NCC over the "
-        "range, +sph sphere-model centre, +t0.2 NCC threshold 0.2, +b3 σ = 3 px prefilter; Fig. 9 "
+        "range, +sph sphere-model centre, +sil silhouette centre, +t0.2/+t0.3 NCC threshold, "
+        "+b3 σ = 3 px prefilter, +clh CLAHE; Fig. 9 "
         "uses "
         f"{r['fig9_targets']['per_step']} random targets per 100 mm step "
         f"(per bin: {r['fig9_targets']['per_bin']})"
@@ -98,11 +101,18 @@ def eval_stereo(
     quick: bool = typer.Option(False, "--quick", help="1/4 resolution, few scenes (seconds)."),
     workers: int = typer.Option(0, min=0, help="Render processes (0: up to 4 CPUs)."),
     json_: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    methods: str = typer.Option(
+        "",
+        "--methods",
+        help="Comma-separated method names to run (default all; SGBM always): the same scenes "
+        "and Fig. 9 targets, minutes instead of half an hour.",
+    ),
 ) -> None:
     """002 Table 2 (matching success, six conditions), Fig. 9 (error by range) and speed."""
     from pomona.stereo.experiments import run_stereo_eval
 
-    r = run_stereo_eval(seed=seed, quick=quick, workers=workers or None)
+    names = tuple(m.strip() for m in methods.split(",") if m.strip()) or None
+    r = run_stereo_eval(seed=seed, quick=quick, workers=workers or None, methods=names)
     if json_:
         print_json(r)
     else:

@@ -24,6 +24,13 @@ from pomona.stereo.ncc import (
     search_row,
 )
 from pomona.stereo.params import StereoParams
+from pomona.stereo.silhouette import (
+    EllipseFit,
+    SilhouetteFit,
+    outline_points_px,
+    robust_ellipse,
+    silhouette_centre,
+)
 from pomona.stereo.sphere import (
     SphereFit,
     fruit_circle_px,
@@ -36,7 +43,9 @@ from pomona.stereo.zoom import ZoomResult, box_pixels, window_zoom
 __all__ = [
     "MATCH_STATUS",
     "Detector",
+    "EllipseFit",
     "MatchOutcome",
+    "SilhouetteFit",
     "SphereFit",
     "StereoBatchItem",
     "StereoParams",
@@ -51,10 +60,13 @@ __all__ = [
     "match_labels",
     "ncc_brute_force",
     "ncc_row_scores",
+    "outline_points_px",
     "pad_boxes",
     "pairs_from_folder",
+    "robust_ellipse",
     "run_stereo_batch",
     "search_row",
+    "silhouette_centre",
     "sphere_disparity_gain",
     "sphere_ncc_scores",
     "sphere_refine",

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from pomona.errors import InputError
 from pomona.evaluate import position_error_by_range, stereo_match_rates
 from pomona.evaluate.position import FIG9_BIN_EDGES_M
 from pomona.stereo.baselines import sgbm_localise
@@ -68,24 +69,47 @@ METHODS: dict[str, StereoParams] = {
     "proposed+subpixel+masked-ncc+sphere": _SUB.replace(masked_ncc=True, centre_model="sphere"),
     "proposed+subpixel+sphere+t0.2": _SUB.replace(centre_model="sphere", ncc_threshold=0.2),
     "proposed+subpixel+sphere+blur3": _SUB.replace(centre_model="sphere", prefilter_sigma_px=3.0),
+    "proposed+subpixel+silhouette": _SUB.replace(centre_model="silhouette"),
+    "proposed+subpixel+silhouette+t0.3": _SUB.replace(centre_model="silhouette", ncc_threshold=0.3),
+    "proposed+subpixel+silhouette+t0.3+pyramid": _SUB.replace(
+        centre_model="silhouette", ncc_threshold=0.3, pyramid=True
+    ),
+    "proposed+subpixel+silhouette+clahe": _SUB.replace(centre_model="silhouette", contrast="clahe"),
 }
 """The compared methods: 002's previous method (raw box template), Algorithm 1 as printed
 (``proposed``: integer disparity, the feature point as the fruit's position), and the measured
 variants: sub-pixel parabola, left–right check, coarse-to-fine pyramid, eq. 1 restricted to the
 fruit mask (``masked``: ±6 px refinement; ``masked-ncc``: over the whole range), the sphere
-model of the fruit centre (``sphere``), a lower NCC threshold (``t0.2``) and a Gaussian prefilter
-of σ = 3 px before the search (``blur3``)."""
+model of the fruit centre (``sphere``), a lower NCC threshold (``t0.2``, ``t0.3``), a Gaussian
+prefilter of σ = 3 px before the search (``blur3``), the silhouette centre model
+(``silhouette``, :mod:`pomona.stereo.silhouette`) and CLAHE before the search (``clahe``).
+``proposed+subpixel+silhouette+t0.3+pyramid`` is the shipped ``stereo`` config."""
+
+
+def _methods(names: tuple[str, ...] | None) -> dict[str, StereoParams]:
+    """The methods named (all of :data:`METHODS` for None), in :data:`METHODS` order."""
+    if names is None:
+        return dict(METHODS)
+    unknown = sorted(set(names) - set(METHODS))
+    if unknown:
+        raise InputError("methods", f"names among {list(METHODS)}", str(unknown))
+    return {k: v for k, v in METHODS.items() if k in names}
+
 
 FIG9_TARGETS_PER_STEP = 15
 """002 §III-C: "15 random targets per 100 mm from 300 mm to 1600 mm"."""
 
 
-def _scene_job(job: tuple[int, str, float | None, int | None, float, float]) -> dict[str, Any]:
-    """Render one scene and run every method on it; plain values only (picklable)."""
+def _scene_job(job: tuple[Any, ...]) -> dict[str, Any]:
+    """Render one scene and run every method on it; plain values only (picklable).
+
+    ``job``: ``(seed, condition, distance_m | None, n_fruits | None, scale, box_pad_frac[,
+    method names | None])``."""
     from pomona.synth import generate_scene, render_stereo
 
     cv2.setNumThreads(1)
-    seed, condition, distance, n_fruits, scale, pad = job
+    seed, condition, distance, n_fruits, scale, pad = job[:6]
+    names: tuple[str, ...] | None = job[6] if len(job) > 6 else None
     over: dict[str, Any] = {"condition": condition, "resolution_scale": scale}
     if distance is not None:
         over["distance_m"] = distance
@@ -107,7 +131,7 @@ def _scene_job(job: tuple[int, str, float | None, int | None, float, float]) -> 
     truth_c = np.array([f.center_m for f in s.fruits]).reshape(-1, 3)
     out: dict[str, Any] = {"condition": condition, "target": target.tolist(), "methods": {}}
     out["truth_center_m"] = truth_c.tolist()
-    for name, params in METHODS.items():
+    for name, params in _methods(names).items():
         res = localise_rectified(gl, gr, rig, left, right, params=params)
         disp = res.match.disparity_px
         labels = res.labels_xyxy_px
@@ -144,9 +168,26 @@ def _scene_job(job: tuple[int, str, float | None, int | None, float, float]) -> 
     out["methods"]["sgbm"] = {
         "correct": sg_correct,
         "feature_m": sg.feature_m.tolist(),
-        "feature_truth_m": out["methods"]["previous"]["feature_truth_m"],
+        "feature_truth_m": _surface_at(
+            0.5 * (bx[:, 0] + bx[:, 2]), 0.5 * (bx[:, 1] + bx[:, 3]), s.depth_left_m, cam
+        ).tolist(),
         "center_m": sg.centers_m.tolist(),
     }
+    return out
+
+
+def _surface_at(
+    uc: NDArray[np.float64], vc: NDArray[np.float64], depth_m: NDArray[Any], cam: Any
+) -> NDArray[np.float64]:
+    """The ray-cast surface point at pixels (uc, vc) (rounded), NaN where there is none."""
+    h, w = depth_m.shape
+    out = np.full((uc.size, 3), np.nan)
+    for i in range(uc.size):
+        u_i = int(np.clip(round(float(uc[i])), 0, w - 1))
+        v_i = int(np.clip(round(float(vc[i])), 0, h - 1))
+        z = float(depth_m[v_i, u_i])
+        if np.isfinite(z):
+            out[i] = ((uc[i] - cam.cx) * z / cam.fx, (vc[i] - cam.cy) * z / cam.fy, z)
     return out
 
 
@@ -196,7 +237,9 @@ def _fig9_counts(results: list[dict[str, Any]], pick: list[NDArray[np.bool_]]) -
     return [int(c) for c in counts]
 
 
-def bench_stereo(seed: int, scale: float, pad: float, repeats: int) -> dict[str, Any]:
+def bench_stereo(
+    seed: int, scale: float, pad: float, repeats: int, methods: tuple[str, ...] | None = None
+) -> dict[str, Any]:
     """ms per pair on one thread for ~20 fruit: matching + triangulation, and SGBM."""
     from pomona.synth import generate_scene, render_stereo
 
@@ -212,7 +255,7 @@ def bench_stereo(seed: int, scale: float, pad: float, repeats: int) -> dict[str,
     gl = _grey(s.frame.left_rgb)
     gr = _grey(s.frame.right_rgb)
     times: dict[str, float] = {}
-    for name, params in METHODS.items():
+    for name, params in _methods(methods).items():
         ts = []
         for _ in range(repeats):
             t = time.perf_counter()
@@ -243,17 +286,22 @@ def run_stereo_eval(
     workers: int | None = None,
     box_pad_frac: float = 0.1,
     fig9_scenes_per_step: int | None = None,
+    methods: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Table 2, Fig. 9 and the timing in one JSON-able dict (see the module docstring).
 
     ``quick`` renders at 1/4 resolution with one scene per condition and four ranges (seconds,
-    for tests); the default renders at 1280×960 (minutes)."""
+    for tests); the default renders at 1280×960 (minutes). ``methods``: names of
+    :data:`METHODS` to run (default all; SGBM always) — the scenes, targets and Fig. 9 draw do
+    not depend on it, so a subset reproduces the full run's figures of those methods."""
+    run_methods = _methods(methods)
+    names = None if methods is None else tuple(run_methods)
     scale = 0.25 if quick else 1.0
     per = scenes_per_condition if scenes_per_condition is not None else 1
     w = workers if workers is not None else max(1, min(4, (os.cpu_count() or 1)))
     codes = ("SFP", "SFN", "SBP", "SBN", "CP", "CN")
     jobs_t2 = [
-        (seed * 1000 + 10 * c + k, code, None, 10, scale, box_pad_frac)
+        (seed * 1000 + 10 * c + k, code, None, 10, scale, box_pad_frac, names)
         for c, code in enumerate(codes)
         for k in range(per)
     ]
@@ -267,6 +315,7 @@ def run_stereo_eval(
             10 + 2 * r,
             scale,
             box_pad_frac,
+            names,
         )
         for r in range(f9_per)
         for i, d in enumerate(steps)
@@ -276,7 +325,7 @@ def run_stereo_eval(
     render_s = time.perf_counter() - t0
     t2_res = results  # every scene has a condition: all count for Table 2
     table2: dict[str, Any] = {}
-    for name in (*METHODS, "sgbm"):
+    for name in (*run_methods, "sgbm"):
         counts: dict[str, tuple[int, int]] = {}
         for r in t2_res:
             tgt = np.array(r["target"], dtype=bool)
@@ -286,7 +335,7 @@ def run_stereo_eval(
         table2[name] = stereo_match_rates(counts).to_dict()
     pick = _fig9_sample(results, seed)
     fig9: dict[str, Any] = {}
-    for name in (*METHODS, "sgbm"):
+    for name in (*run_methods, "sgbm"):
         est_f, tru_f, est_c, tru_c = [], [], [], []
         for r, chosen in zip(results, pick, strict=True):
             m = r["methods"][name]
@@ -302,7 +351,7 @@ def run_stereo_eval(
         keep_c = np.isfinite(ec).all(axis=1)
         cent = position_error_by_range(ec[keep_c], tc[keep_c], bin_edges_m=FIG9_BIN_EDGES_M)
         fig9[name] = {"feature_point": feat.to_dict(), "fruit_centre": cent.to_dict()}
-    timing = bench_stereo(seed, scale, box_pad_frac, repeats=3 if quick else 11)
+    timing = bench_stereo(seed, scale, box_pad_frac, repeats=3 if quick else 11, methods=names)
     return {
         "seed": seed,
         "quick": quick,

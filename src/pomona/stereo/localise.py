@@ -30,6 +30,7 @@ from pomona.errors import InputError, PomonaError
 from pomona.stereo.detect import Detector, colour_detector
 from pomona.stereo.match import MatchOutcome, match_labels
 from pomona.stereo.params import StereoParams
+from pomona.stereo.silhouette import silhouette_centre
 from pomona.stereo.sphere import SphereFit, fruit_circle_px, sphere_refine
 from pomona.stereo.zoom import box_pixels, window_zoom
 
@@ -45,6 +46,17 @@ METHOD = "window-zoom-ncc"
 
 def _grey(rgb: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return np.asarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), dtype=np.uint8)
+
+
+def _contrast(grey: NDArray[np.uint8], mode: str) -> NDArray[np.uint8]:
+    """Contrast normalisation before the NCC search (``StereoParams.contrast``)."""
+    if mode == "clahe":
+        clahe = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8))
+        return np.asarray(clahe.apply(grey), dtype=np.uint8)
+    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
+    mag = cv2.magnitude(gx, gy)
+    return np.asarray(np.clip(mag * 0.25, 0, 255), dtype=np.uint8)
 
 
 def _check_detections(name: str, det: object, shape_hw: tuple[int, int]) -> Detections:
@@ -100,7 +112,9 @@ def localise_pair(
         index), ``center_m`` in the left camera frame, unmatched fruit with ``center_m=None`` and
         the flag ``"unmatched"``; ``detections`` carries the data columns ``disparity_px``,
         ``ncc``, ``match_status``, ``label_xyxy_px``, ``zoom_branch``, ``feature_m`` and
-        ``centre_ncc`` (the sphere model's NCC, ``centre_model="sphere"``; NaN otherwise).
+        ``centre_ncc`` (the sphere model's NCC, ``centre_model="sphere"`` or where the
+        silhouette model fell back to it; 1 where ``centre_model="silhouette"`` fitted both
+        silhouettes; NaN otherwise).
 
     Raises:
         InputError: not a StereoFrame, a frame marked rectified whose rig is not, detections
@@ -213,6 +227,9 @@ def localise_rectified(
 ) -> RectifiedLocalisation:
     """Window zooming → matching → triangulation on grey rectified images (the timed core).
 
+    ``centre_model="silhouette"`` needs ``right`` with masks (it falls back to the sphere model
+    per fruit where they are missing or either silhouette cannot be fitted).
+
     Returns feature points and fruit centres (N, 3) in the rectified left frame (NaN rows for
     unmatched fruit)."""
     t0 = time.perf_counter()
@@ -241,6 +258,8 @@ def localise_rectified(
         sig = float(params.prefilter_sigma_px)
         ml = np.asarray(cv2.GaussianBlur(left_grey, (0, 0), sig), dtype=np.uint8)
         mr = np.asarray(cv2.GaussianBlur(right_grey, (0, 0), sig), dtype=np.uint8)
+    if params.contrast != "none":
+        ml, mr = _contrast(ml, params.contrast), _contrast(mr, params.contrast)
     match = match_labels(
         ml,
         mr,
@@ -260,7 +279,9 @@ def localise_rectified(
         else np.zeros((0, 2))
     )
     feature = triangulate_rectified(uv, match.disparity_px, rig) if n else np.zeros((0, 3))
-    centres, centre_score = _centres(left_grey, right_grey, rig, left, match, feature, params)
+    centres, centre_score = _centres(
+        left_grey, right_grey, rig, left, match, feature, params, right=right
+    )
     t3 = time.perf_counter()
     return RectifiedLocalisation(
         labels_xyxy_px=labels,
@@ -285,13 +306,18 @@ def _centres(
     match: MatchOutcome,
     feature: NDArray[np.float64],
     params: StereoParams,
+    *,
+    right: Detections | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Fruit centres (N, 3) from the feature points: ``centre_model="offset"`` moves each
     ``surface_to_centre`` radii along its ray (radius: the mask's enclosing circle, else half
     the box's longer side, at the feature's depth); ``"sphere"`` re-matches the fruit's mask by
     the sphere model (:func:`pomona.stereo.sphere.sphere_refine`) and triangulates the circle
-    centre at the centre disparity (the offset model where that fails or there is no mask).
-    Also returns the sphere model's NCC per fruit (NaN where it was not fitted)."""
+    centre at the centre disparity (the offset model where that fails or there is no mask);
+    ``"silhouette"`` triangulates the centre from the fruit's silhouette cones in both images
+    (:func:`pomona.stereo.silhouette.silhouette_centre`; the matched right fruit's mask), the
+    sphere model where that fails. Also returns the sphere model's NCC per fruit (NaN where it
+    was not fitted; 1 for a silhouette fit)."""
     n = len(left)
     shape = (int(left_grey.shape[0]), int(left_grey.shape[1]))
     boxes = np.asarray(left.xyxy_px).reshape(-1, 4)
@@ -304,7 +330,13 @@ def _centres(
             win = left.masks[i, r0 : r1 + 1, c0 : c1 + 1]
             if not win.any():
                 continue
-            if params.centre_model == "sphere" and np.isfinite(match.disparity_px[i]):
+            if params.centre_model == "silhouette" and np.isfinite(match.disparity_px[i]):
+                sil = _silhouette(left, right, match, i, px, shape, rig)
+                if sil is not None:
+                    fits[i] = sil
+                    radius_px[i] = sil.radius_px
+                    continue
+            if params.centre_model != "offset" and np.isfinite(match.disparity_px[i]):
                 fit = sphere_refine(
                     left_grey,
                     right_grey,
@@ -323,13 +355,107 @@ def _centres(
     with np.errstate(invalid="ignore", divide="ignore"):
         centres = feature * (1.0 + params.centre_offset_radii * radius_m / norm)[:, None]
     score = np.full(n, np.nan)
-    for i, maybe in enumerate(fits):
-        if maybe is not None and np.isfinite(maybe.d_centre_px) and maybe.d_centre_px > 0:
-            centres[i] = triangulate_rectified(
-                np.array([[maybe.u_px, maybe.v_px]]), np.array([maybe.d_centre_px]), rig
-            )[0]
-            score[i] = maybe.score
+    done = [
+        i
+        for i, maybe in enumerate(fits)
+        if maybe is not None and np.isfinite(maybe.d_centre_px) and maybe.d_centre_px > 0
+    ]
+    if done:
+        got = [fits[i] for i in done]
+        centres[done] = triangulate_rectified(
+            np.array([[f.u_px, f.v_px] for f in got if f is not None]),
+            np.array([f.d_centre_px for f in got if f is not None]),
+            rig,
+        )
+        score[done] = [f.score for f in got if f is not None]
     return centres, score
+
+
+def _others(det: Detections, i: int, window: tuple[int, int, int, int]) -> NDArray[np.bool_] | None:
+    """Pixels of the masks other than ``i`` in an inclusive pixel window ``(c0, r0, c1, r1)``
+    (only the detections whose boxes reach the window are read); None if there are none."""
+    assert det.masks is not None
+    c0, r0, c1, r1 = window
+    b = np.asarray(det.xyxy_px)
+    near = (b[:, 0] <= c1 + 0.5) & (b[:, 2] >= c0 - 0.5) & (b[:, 1] <= r1 + 0.5)
+    near &= b[:, 3] >= r0 - 0.5
+    near[i] = False
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        return None
+    out: NDArray[np.bool_] = np.asarray(
+        det.masks[idx, r0 : r1 + 1, c0 : c1 + 1].any(axis=0), dtype=bool
+    )
+    return out
+
+
+def _right_fruit(
+    left_win: NDArray[np.bool_],
+    origin_uv: tuple[int, int],
+    right: Detections,
+    match: MatchOutcome,
+    i: int,
+    shape: tuple[int, int],
+) -> int:
+    """The right fruit whose mask overlaps most the left fruit's mask shifted by the matched
+    disparity (the matched box can hold several fruit of a cluster); −1 if none overlaps."""
+    assert right.masks is not None
+    d = round(float(match.disparity_px[i]))
+    c0, r0 = origin_uv
+    h, w = left_win.shape
+    u0 = c0 - d
+    a0, a1 = max(0, u0), min(shape[1], u0 + w)
+    if a1 <= a0:
+        return -1
+    lw = left_win[:, a0 - u0 : a1 - u0]
+    boxes = np.asarray(right.xyxy_px)
+    cand = np.flatnonzero(
+        (boxes[:, 0] <= a1) & (boxes[:, 2] >= a0) & (boxes[:, 1] <= r0 + h) & (boxes[:, 3] >= r0)
+    )
+    best, best_n = -1, 0
+    for j in cand.tolist():
+        n = int(np.count_nonzero(right.masks[j, r0 : r0 + h, a0:a1] & lw))
+        if n > best_n:
+            best, best_n = j, n
+    return best
+
+
+def _silhouette(
+    left: Detections,
+    right: Detections | None,
+    match: MatchOutcome,
+    i: int,
+    left_px: NDArray[np.int64],
+    shape: tuple[int, int],
+    rig: StereoRig,
+) -> SphereFit | None:
+    """The silhouette centre of left fruit ``i`` and its matched right fruit, as a
+    :class:`SphereFit` (score 1); None where there is no right mask or the fit fails."""
+    if right is None or right.masks is None or left.masks is None or match.right_index[i] < 0:
+        return None
+    c0, r0, c1, r1 = (int(v) for v in left_px[i])
+    j = _right_fruit(left.masks[i, r0 : r1 + 1, c0 : c1 + 1], (c0, r0), right, match, i, shape)
+    if j < 0:
+        return None
+    rpx = box_pixels(np.asarray(right.xyxy_px)[j : j + 1], shape)[0]
+    q0, s0, q1, s1 = (int(v) for v in rpx)
+    l_own = left.masks[i, r0 : r1 + 1, c0 : c1 + 1]
+    r_own = right.masks[j, s0 : s1 + 1, q0 : q1 + 1]
+    l_other = _others(left, i, (c0, r0, c1, r1))
+    r_other = _others(right, j, (q0, s0, q1, s1))
+    fit = silhouette_centre(
+        l_own,
+        (c0, r0),
+        r_own,
+        (q0, s0),
+        rig.left,
+        shape,
+        left_blocked=l_other,
+        right_blocked=r_other,
+    )
+    if fit is None:
+        return None
+    return SphereFit(fit.d_centre_px, 1.0, fit.u_px, fit.v_px, fit.radius_px)
 
 
 # -- batches --------------------------------------------------------------------------------------

@@ -50,11 +50,20 @@ class StereoParams:
             fruit's mask re-matched around the NCC peak by a spheroid model of the fruit
             (:mod:`pomona.stereo.sphere`); the centre is the mask's enclosing-circle centre at
             the model's centre disparity (not in 002; needs masks, else ``"offset"``).
+            ``"silhouette"``: the centre from the fruit's silhouette ellipses in both images
+            (:mod:`pomona.stereo.silhouette`: no shape prior, partial outlines; not in 002;
+            needs left and right masks, else per fruit ``"sphere"``) — the measured best
+            (docs/stereo.md).
         sphere_depth_ratio: κ of the spheroid model (depth semi-axis / image radius).
         prefilter_sigma_px: Gaussian σ (px) applied to both grey images before the NCC search
             (not in 002; 0: off). Independent sensor noise lowers eq. 1 on low-contrast
             (backlit) fruit below the threshold; smoothing raises it. The sphere model still
             reads the unfiltered images.
+        contrast: contrast normalisation of both grey images before the NCC search (not in
+            002; after ``prefilter_sigma_px``): ``"clahe"`` (``cv2.createCLAHE``, clip 2, 8×8
+            tiles: local histogram equalisation lifts backlit, low-contrast fruit texture) or
+            ``"gradient"`` (Sobel gradient magnitude: NCC of edges, insensitive to the
+            brightness differences of the two views); ``"none"``: 002.
         pyramid: coarse-to-fine search (not in 002; for speed): eq. 1 over the allowed range on
             a pair downsampled 2^k times (k <= 3, the template's short side staying
             >= ``pyramid_min_px``), then at full resolution over ±(2^k + 2) px of the peak.
@@ -74,9 +83,10 @@ class StereoParams:
     surface_to_centre: float | None = None
     masked_refine: bool = False
     masked_ncc: bool = False
-    centre_model: Literal["offset", "sphere"] = "offset"
+    centre_model: Literal["offset", "sphere", "silhouette"] = "offset"
     sphere_depth_ratio: float = 0.8
     prefilter_sigma_px: float = 0.0
+    contrast: Literal["none", "clahe", "gradient"] = "none"
     masked_radius_px: int = 6
     pyramid: bool = False
     pyramid_min_px: int = 12
@@ -96,9 +106,11 @@ class StereoParams:
                 "0 < min_depth_m < max_depth_m",
                 f"{self.min_depth_m}, {self.max_depth_m}",
             )
-        if self.centre_model not in ("offset", "sphere"):
+        if self.centre_model not in ("offset", "sphere", "silhouette"):
             raise InputError(
-                "StereoParams.centre_model", "'offset' or 'sphere'", repr(self.centre_model)
+                "StereoParams.centre_model",
+                "'offset', 'sphere' or 'silhouette'",
+                repr(self.centre_model),
             )
         if not 0 < float(self.sphere_depth_ratio) <= 2:
             raise InputError(
@@ -111,6 +123,10 @@ class StereoParams:
                 "StereoParams.prefilter_sigma_px",
                 "a number in [0, 20]",
                 repr(self.prefilter_sigma_px),
+            )
+        if self.contrast not in ("none", "clahe", "gradient"):
+            raise InputError(
+                "StereoParams.contrast", "'none', 'clahe' or 'gradient'", repr(self.contrast)
             )
         if float(self.lr_tol_px) < 0 or float(self.right_box_tol_px) < 0:
             raise InputError("StereoParams tolerances", "numbers >= 0", "a negative tolerance")
