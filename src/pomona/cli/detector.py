@@ -47,7 +47,25 @@ def train_detector_cmd(
     crop_size: int | None = typer.Option(
         None, "--crop", min=32, help="Train on random CROP px squares of the scaled image."
     ),
+    positive_crops: float = typer.Option(
+        0.0,
+        min=0.0,
+        max=1.0,
+        help="Probability that a --crop window is placed on a random labelled object.",
+    ),
+    box_masks: bool = typer.Option(
+        False,
+        "--box-masks",
+        help="Mask R-CNN on boxes-only data: train on the ellipse inscribed in each box.",
+    ),
     lr: float | None = typer.Option(None, help="Peak learning rate (SGD 0.01, AdamW 0.001)."),
+    warmup_iters: int = typer.Option(
+        100, min=0, help="Linear warm-up iterations (at most a tenth of the run)."
+    ),
+    weight_decay: float = typer.Option(1e-4, min=0.0, help="Weight decay."),
+    max_iters_per_epoch: int | None = typer.Option(
+        None, "--max-iters", min=1, help="Cap on iterations per epoch (default: all frames)."
+    ),
     optimizer: str = typer.Option("sgd", help="sgd or adamw."),
     weights: Path | None = typer.Option(
         None, help="Start from a pomona checkpoint or a torchvision state_dict file."
@@ -101,7 +119,12 @@ def train_detector_cmd(
         batch_size=batch,
         imgsz=imgsz,
         crop_size=crop_size,
+        positive_crops=positive_crops,
+        box_masks=box_masks,
         lr=lr,
+        warmup_iters=warmup_iters,
+        weight_decay=weight_decay,
+        max_iters_per_epoch=max_iters_per_epoch,
         optimizer="sgd" if optimizer == "sgd" else "adamw",
         weights=weights,
         resume=resume,

@@ -85,6 +85,15 @@ def train_segmenter_cmd(
     stage_epochs: str | None = typer.Option(
         None, help="--three-stage: epochs of stages 1,2,3 as 'E1,E2,E3' (default: --epochs each)."
     ),
+    stage2_scene: str = typer.Option(
+        "studio",
+        help="--three-stage: stage-2 harsh-light scenes: studio (003) | orchard (with foliage)"
+        " | mixed.",
+    ),
+    stage2_gate: str = typer.Option(
+        "none",
+        help="--three-stage: and the stage-2 pseudo-labels with a fruit-hue gate: none | hue.",
+    ),
     json_: bool = typer.Option(False, "--json", help="Print one JSON summary."),
 ) -> None:
     """Train a DeepLabv3+ fruit/background segmenter; checkpoints last.pt / best.pt and
@@ -128,6 +137,8 @@ def train_segmenter_cmd(
             n_stage2=n_stage2,
             field_repeats=field_repeats,
             resolution_scale=resolution_scale,
+            stage2_scene=stage2_scene,
+            stage2_gate=stage2_gate,
             json_=json_,
         )
         return
@@ -215,6 +226,8 @@ def _three_stage(
     field_repeats: int,
     resolution_scale: float,
     json_: bool,
+    stage2_scene: str = "studio",
+    stage2_gate: str = "none",
 ) -> None:
     from pomona.deep.threestage import StageReport, run_three_stage_akapple
 
@@ -222,6 +235,14 @@ def _three_stage(
         from pomona.errors import InputError
 
         raise InputError("--field-labels", "'pseudo' or 'truth'", repr(field_labels))
+    if stage2_scene not in ("studio", "orchard", "mixed"):
+        from pomona.errors import InputError
+
+        raise InputError("--stage2-scene", "studio, orchard or mixed", repr(stage2_scene))
+    if stage2_gate not in ("none", "hue"):
+        from pomona.errors import InputError
+
+        raise InputError("--stage2-gate", "none or hue", repr(stage2_gate))
 
     def on_stage(rep: StageReport) -> None:
         if not json_:
@@ -248,6 +269,8 @@ def _three_stage(
         field_repeats=field_repeats,
         resolution_scale=resolution_scale,
         scene_overrides={"distance_m": (0.9, 1.6)},
+        stage2_scene=stage2_scene,
+        stage2_gate=stage2_gate,
         progress=not json_,
         on_stage=on_stage,
     )

@@ -39,6 +39,7 @@ __all__ = [
     "Letterboxed",
     "check_rgb",
     "class_mapping",
+    "ellipse_masks",
     "letterbox",
     "predictions_to_detections",
     "prepare_sample",
@@ -241,6 +242,8 @@ def prepare_sample(
     rng: np.random.Generator,
     crop_size: int | None = None,
     with_masks: bool = False,
+    positive_crops: float = 0.0,
+    box_masks: bool = False,
 ) -> DetectionSample:
     """A :class:`LabeledFrame` → a :class:`DetectionSample`.
 
@@ -251,6 +254,18 @@ def prepare_sample(
     model's input has a fixed size and the zoom is not undone. Then a random horizontal flip and
     colour jitter. Boxes follow; a box cut by the crop survives if ``augment.min_visible`` of it
     remains. Frames without boxes give samples without boxes (negatives).
+
+    ``positive_crops`` is the probability that a crop window is placed on an object instead of
+    uniformly: one of the frame's boxes is drawn at random and the window put so that the box
+    centre falls at a uniformly random place inside it. On orchard images where fruit cover a
+    small part of the frame (fuji-sfm: ~10 apples in 1024² px), most uniform 192–256 px crops
+    hold 0–1 apples; positive crops give each iteration several, which is what a detector
+    trained from scratch on a CPU budget is short of. With 0 no extra random numbers are drawn,
+    so samples are the same as without the option.
+
+    ``box_masks``: a frame without instance masks gets, for a Mask R-CNN (``with_masks``), the
+    filled ellipse inscribed in each box as its mask (fruit are round; datasets such as fuji-sfm
+    have boxes only) instead of an error.
     """
     rgb = item.frame.require_color()
     truth = item.truth
@@ -275,13 +290,20 @@ def prepare_sample(
     labels = mapping[ids] + 1 if ids.size else np.zeros(0, dtype=np.int64)
     masks = None
     if with_masks:
-        if truth.masks is None:
+        truth_masks = truth.masks
+        if truth_masks is None and box_masks:
+            truth_masks = ellipse_masks(truth.xyxy_px, (h, w))
+        if truth_masks is None:
             raise InputError(
                 f"frame '{item.frame_id}' ground truth",
                 "instance masks (a Mask R-CNN trains on masks)",
                 "boxes only",
             )
-        masks = np.stack([_resize(m.astype(np.uint8), (rw, rh), nearest=True) for m in truth.masks])
+        masks = (
+            np.stack([_resize(m.astype(np.uint8), (rw, rh), nearest=True) for m in truth_masks])
+            if len(truth_masks)
+            else np.zeros((0, rh, rw), dtype=np.uint8)
+        )
         masks = masks.reshape(len(truth), rh, rw)
     # window: the un-zoomed size, or a crop_size patch
     win_w = min(round(w * base), crop_size or imgsz)
@@ -296,6 +318,20 @@ def prepare_sample(
         if rh > win_h
         else -int(rng.integers(0, win_h - rh + 1))
     )
+    on_object = (
+        positive_crops > 0
+        and len(boxes) > 0
+        and (rw > win_w or rh > win_h)
+        and rng.random() < positive_crops
+    )
+    if on_object:
+        k = int(rng.integers(0, len(boxes)))
+        cx = 0.5 * (boxes[k, 0] + boxes[k, 2])
+        cy = 0.5 * (boxes[k, 1] + boxes[k, 3])
+        if rw > win_w:
+            x0 = int(np.clip(round(cx - rng.uniform(0.1, 0.9) * win_w), 0, rw - win_w))
+        if rh > win_h:
+            y0 = int(np.clip(round(cy - rng.uniform(0.1, 0.9) * win_h), 0, rh - win_h))
     canvas = np.zeros((win_h, win_w, 3), dtype=np.uint8)
     sx0, sy0 = max(x0, 0), max(y0, 0)
     dx0, dy0 = max(-x0, 0), max(-y0, 0)
@@ -313,7 +349,7 @@ def prepare_sample(
     bw, bh = boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]
     keep = (bw >= 1.0) & (bh >= 1.0) & (bw * bh >= aug.min_visible * np.maximum(area, 1e-9))
     if masks is not None:
-        keep &= masks.reshape(len(masks), -1).any(axis=1)
+        keep &= masks.reshape(len(masks), win_h * win_w).any(axis=1)
         masks = masks[keep]
     boxes, labels = boxes[keep], labels[keep]
     if aug.hflip > 0 and rng.random() < aug.hflip:
@@ -331,6 +367,25 @@ def prepare_sample(
         None if masks is None else np.ascontiguousarray(masks),
         item.frame_id,
     )
+
+
+def ellipse_masks(xyxy_px: NDArray[Any], shape_hw: tuple[int, int]) -> NDArray[np.bool_]:
+    """(N, H, W) bool: the filled ellipse inscribed in each box (pomona's pixel frame: pixel
+    (u, v) is inside when ((u − cx)/a)² + ((v − cy)/b)² ≤ 1 with a, b the half-sides)."""
+    h, w = shape_hw
+    b = np.asarray(xyxy_px, dtype=np.float64).reshape(-1, 4)
+    out = np.zeros((len(b), h, w), dtype=bool)
+    for i, (x0, y0, x1, y1) in enumerate(b):
+        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        a, bb = max(0.5, 0.5 * (x1 - x0)), max(0.5, 0.5 * (y1 - y0))
+        u0, u1 = max(0, math.floor(x0)), min(w, math.ceil(x1) + 1)
+        v0, v1 = max(0, math.floor(y0)), min(h, math.ceil(y1) + 1)
+        if u1 <= u0 or v1 <= v0:
+            continue
+        uu = (np.arange(u0, u1) - cx) / a
+        vv = (np.arange(v0, v1) - cy) / bb
+        out[i, v0:v1, u0:u1] = vv[:, None] ** 2 + uu[None, :] ** 2 <= 1.0
+    return out
 
 
 class DetectionTrainSet:
@@ -351,6 +406,8 @@ class DetectionTrainSet:
         crop_size: int | None = None,
         with_masks: bool = False,
         seed: int = 0,
+        positive_crops: float = 0.0,
+        box_masks: bool = False,
     ) -> None:
         if isinstance(imgsz, bool) or not isinstance(imgsz, int) or imgsz < 32:
             raise InputError("imgsz", "an integer >= 32 (pixels)", repr(imgsz))
@@ -363,7 +420,11 @@ class DetectionTrainSet:
         self.mapping = class_mapping(names, self.class_names)
         self.augment = augment
         self.crop_size = crop_size
+        if not 0.0 <= float(positive_crops) <= 1.0:
+            raise InputError("positive_crops", "a probability in [0, 1]", repr(positive_crops))
         self.with_masks = with_masks
+        self.positive_crops = float(positive_crops)
+        self.box_masks = bool(box_masks)
         self.seed = seed
         self.epoch = 0
 
@@ -383,6 +444,8 @@ class DetectionTrainSet:
             rng=rng,
             crop_size=self.crop_size,
             with_masks=self.with_masks,
+            positive_crops=self.positive_crops,
+            box_masks=self.box_masks,
         )
 
 

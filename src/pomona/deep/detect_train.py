@@ -211,6 +211,8 @@ def train_detector(
     weight_decay: float = 1e-4,
     warmup_iters: int = 100,
     crop_size: int | None = None,
+    positive_crops: float = 0.0,
+    box_masks: bool = False,
     augment: Augment | None = None,
     val_score_threshold: float = 0.25,
     max_iters_per_epoch: int | None = None,
@@ -244,6 +246,11 @@ def train_detector(
         warmup_iters: linear warm-up iterations (at most a tenth of the run).
         crop_size: train on random ``crop_size`` squares of the ``imgsz``-scaled image (full
             resolution for the cost of a small image; two-stage models only).
+        positive_crops: probability that a crop is placed on a random labelled object rather
+            than uniformly (:func:`~pomona.deep.detect_data.prepare_sample`): more objects per
+            iteration on images where fruit are sparse. 0 (default): uniform crops, as before.
+        box_masks: Mask R-CNN on a dataset with boxes only: train on the ellipse inscribed in
+            each box (:func:`~pomona.deep.detect_data.ellipse_masks`) instead of refusing.
         augment: :class:`~pomona.deep.detect_data.Augment` (default: scale jitter 0.75–1.25,
             horizontal flip, colour jitter); ``Augment.none()`` turns it off.
         val_score_threshold: operating point of the validation P/R/F1.
@@ -303,6 +310,8 @@ def train_detector(
         crop_size=crop_size,
         with_masks=arch in MASK_ARCHS,
         seed=seed,
+        positive_crops=positive_crops,
+        box_masks=box_masks,
     )
     model = build_detector(arch, num_classes=len(names) + 1, input_size=imgsz, options=options)
     report = None
@@ -344,6 +353,9 @@ def train_detector(
             "batch_size": batch_size,
             "imgsz": imgsz,
             "crop_size": crop_size,
+            "positive_crops": positive_crops,
+            "box_masks": box_masks,
+            "warmup_iters": warmup_iters,
             "lr": peak_lr,
             "optimizer": optimizer,
             "weight_decay": weight_decay,
@@ -377,7 +389,10 @@ def train_detector(
             sums: dict[str, float] = {}
             total_loss, steps, skipped = 0.0, 0, 0
             for b in range(per_epoch):
-                idx = order[(b * batch_size) % n :][:batch_size]
+                # full batches only: the last one wraps to the epoch's first frames (a batch
+                # of one image breaks BatchNorm on SSDlite's 1 x 1 maps)
+                first = b * batch_size
+                idx = np.take(order, np.arange(first, first + min(batch_size, n)), mode="wrap")
                 samples = [train_set[int(i)] for i in idx]
                 pairs = [to_torch_target(s, torch, dev) for s in samples]
                 current_lr = lr_at(iteration, lr=peak_lr, total=total, warmup=warmup)

@@ -62,6 +62,7 @@ __all__ = [
     "ThreeStageResult",
     "akapple_field_split",
     "field_pairs",
+    "fruit_hue_gate",
     "pseudo_labels",
     "refine_mask",
     "render_studio",
@@ -166,13 +167,43 @@ def threshold_labels(
     return refine_mask(raw, morphology).astype(np.uint8)
 
 
+def fruit_hue_gate(
+    rgb: Any,
+    *,
+    leaf_hue_deg: tuple[float, float] = (65.0, 285.0),
+    min_saturation: float = 0.20,
+) -> NDArray[np.bool_]:
+    """Pixels whose colour can be a red/orange/yellow fruit: HSV hue outside ``leaf_hue_deg``
+    (the greens, cyans and blues of foliage and sky) and saturation >= ``min_saturation``.
+
+    A colour cue added to the stage-2 pseudo-labels of cluttered scenes (``stage2_gate="hue"``):
+    the stage-1 network, trained on fruit in front of a white sheet, marks every coloured pixel
+    — leaves too — as fruit. Not in 003; green fruit varieties need another gate."""
+    import cv2
+
+    img = check_rgb(rgb)
+    hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV_FULL)  # H in 0..255 for 0..360 degrees
+    hue = hsv[:, :, 0].astype(np.float32) * (360.0 / 256.0)
+    sat = hsv[:, :, 1].astype(np.float32) / 255.0
+    lo, hi = leaf_hue_deg
+    return np.asarray(((hue < lo) | (hue > hi)) & (sat >= min_saturation), dtype=bool)
+
+
 def pseudo_labels(
-    segmenter: Any, rgb: Any, *, morphology: MorphologyOptions | None = None, fruit_id: int = 1
+    segmenter: Any,
+    rgb: Any,
+    *,
+    morphology: MorphologyOptions | None = None,
+    fruit_id: int = 1,
+    gate: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.uint8]:
-    """Stages 2–3: the previous network's fruit mask on ``rgb``, refined by :func:`refine_mask`
-    (uint8, 1 = fruit)."""
+    """Stages 2–3: the previous network's fruit mask on ``rgb`` (and-ed with ``gate`` when
+    given, e.g. :func:`fruit_hue_gate`), refined by :func:`refine_mask` (uint8, 1 = fruit)."""
     lab = np.asarray(segmenter.segment(check_rgb(rgb)))
-    return refine_mask(lab == fruit_id, morphology).astype(np.uint8)
+    mask = lab == fruit_id
+    if gate is not None:
+        mask &= np.asarray(gate, dtype=bool)
+    return refine_mask(mask, morphology).astype(np.uint8)
 
 
 # -- synthetic scenes of the controlled environment ------------------------------------------
@@ -414,6 +445,8 @@ def run_three_stage(
     resolution_scale: float = 0.5,
     scene_overrides: Mapping[str, Any] | None = None,
     morphology: MorphologyOptions | None = None,
+    stage2_scene: Literal["studio", "orchard", "mixed"] = "studio",
+    stage2_gate: Literal["none", "hue"] = "none",
     baselines: bool = True,
     progress: bool = True,
     on_stage: Callable[[StageReport], None] | None = None,
@@ -438,6 +471,12 @@ def run_three_stage(
         preset, variety, resolution_scale, scene_overrides: the synthetic scenes
             (:mod:`pomona.synth`; e.g. ``{"distance_m": (0.9, 1.6)}`` for fruit of in-field size).
         morphology: the refinement of pseudo-labels (and of the stage-1 threshold labels).
+        stage2_scene: the harsh-light scenes of stage 2: ``"studio"`` (003: the controlled
+            environment, fruit on a white sheet), ``"orchard"`` (the same scenes with their
+            leaves, branches and canopy: clutter, so the network sees fruit against foliage), or
+            ``"mixed"`` (every other scene each).
+        stage2_gate: ``"hue"`` and-s the stage-2 pseudo-labels with :func:`fruit_hue_gate`
+            before the morphology (the stage-1 network has never seen a leaf); ``"none"``: 003.
         baselines: also score the shipped SVM, the stage-1 threshold and the trivial all-fruit
             map on the same images.
         on_stage: called with each stage's report as soon as it is done.
@@ -448,6 +487,10 @@ def run_three_stage(
         raise InputError("n_stage1 / n_stage2", ">= 2 and >= 1 images", f"{n_stage1}, {n_stage2}")
     if field_labels not in ("pseudo", "truth"):
         raise InputError("field_labels", "'pseudo' or 'truth'", repr(field_labels))
+    if stage2_scene not in ("studio", "orchard", "mixed"):
+        raise InputError("stage2_scene", "'studio', 'orchard' or 'mixed'", repr(stage2_scene))
+    if stage2_gate not in ("none", "hue"):
+        raise InputError("stage2_gate", "'none' or 'hue'", repr(stage2_gate))
     if field_labels == "truth" and (field_truth is None or len(field_truth) != len(field_images)):
         raise InputError(
             "field_truth", "one label map per field image with field_labels='truth'", "none"
@@ -571,17 +614,29 @@ def run_three_stage(
     # stage 2: harsh light, stage-1 predictions refined by morphology, merged, retrained
     t0 = time.perf_counter()
     seg1 = load_segmenter(res1.best_path, device=device, threads=threads)
-    s2 = render_studio(
-        n_stage2,
-        lightings=HARSH_LIGHTINGS,
-        seed=seed + 10_000,
-        preset=preset,
-        variety=variety,
-        resolution_scale=resolution_scale,
-        overrides=scene_overrides,
-    )
+    s2: list[LabeledFrame] = []
+    for k in range(n_stage2):
+        studio = stage2_scene == "studio" or (stage2_scene == "mixed" and k % 2 == 0)
+        s2 += render_studio(
+            1,
+            lightings=(HARSH_LIGHTINGS[k % len(HARSH_LIGHTINGS)],),
+            seed=seed + 10_000 + k,
+            preset=preset,
+            variety=variety,
+            resolution_scale=resolution_scale,
+            studio=studio,
+            overrides=scene_overrides,
+        )
     s2_truth = [_truth_pair(f) for f in s2]
-    s2_labels = [pseudo_labels(seg1, rgb, morphology=morph) for rgb, _ in s2_truth]
+    s2_labels = [
+        pseudo_labels(
+            seg1,
+            rgb,
+            morphology=morph,
+            gate=fruit_hue_gate(rgb) if stage2_gate == "hue" else None,
+        )
+        for rgb, _ in s2_truth
+    ]
     t_label = time.perf_counter() - t0
     train2 = train1 + [(rgb, lab) for (rgb, _), lab in zip(s2_truth, s2_labels, strict=True)]
     res2 = train_segmenter(
@@ -649,6 +704,8 @@ def run_three_stage(
         "controlled_lighting": CONTROLLED_LIGHTING,
         "harsh_lightings": list(HARSH_LIGHTINGS),
         "morphology": dataclasses.asdict(morph),
+        "stage2_scene": stage2_scene,
+        "stage2_gate": stage2_gate,
         "stage1_labels": "HSV threshold (saturation >= 0.30, value >= 0.12) + refine_mask",
     }
     return ThreeStageResult(
