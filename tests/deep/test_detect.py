@@ -288,6 +288,29 @@ def test_ssdlite_builds_and_detects() -> None:
     assert np.all(det.xyxy_px[:, 2] <= 99.5)
 
 
+def test_ssdlite_small_default_boxes_keep_torchvision_shapes() -> None:
+    import torch
+
+    from pomona.deep.detectors import SSD_MIN_RATIO, build_detector, default_model_options
+
+    ours = build_detector("ssdlite-mobilenet", num_classes=2, input_size=128)
+    old = default_model_options("ssdlite-mobilenet")
+    old.pop("anchor_min_ratio")  # a checkpoint written before the option existed
+    theirs = build_detector("ssdlite-mobilenet", num_classes=2, input_size=128, options=old)
+    assert ours.anchor_generator.scales[0] == pytest.approx(SSD_MIN_RATIO)
+    assert theirs.anchor_generator.scales[0] == pytest.approx(0.2)
+    assert ours.anchor_generator.scales[-2] == pytest.approx(0.95)
+    a, b = ours.state_dict(), theirs.state_dict()
+    assert a.keys() == b.keys()
+    assert all(a[k].shape == b[k].shape for k in a)
+    ours.eval()
+    with torch.inference_mode():
+        feats = list(ours.backbone(torch.rand(1, 3, 128, 128)).values())
+    boxes = ours.anchor_generator(ours.transform([torch.rand(3, 128, 128)])[0], feats)[0]
+    side = (boxes[:, 2:] - boxes[:, :2]).min(dim=1).values
+    assert float(side.min()) < 0.1 * 128  # torchvision's smallest box is 0.2 x 128 / sqrt(3) px
+
+
 @pytest.mark.slow
 def test_mask_rcnn_predicts_masks(tmp_path: Path, frames: list[LabeledFrame]) -> None:
     from pomona.deep.detectors import load_detector

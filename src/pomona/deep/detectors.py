@@ -73,13 +73,26 @@ _MOBILENET_ANCHORS = ((16, 32, 64, 128, 256),) * 3
 fit."""
 
 
+SSD_MIN_RATIO = 0.05
+"""Smallest SSDlite default box as a fraction of the input side (torchvision: 0.2, i.e. 102 px
+at 512 px, larger than most orchard fruit: fuji-sfm apples are 14–90 px at 512 px, so few of them
+matched a default box at IoU 0.5). The boxes still grow linearly to 0.95 over the six feature maps
+with the same number per cell, so torchvision's SSDlite state_dicts still load. Checkpoints
+without ``anchor_min_ratio`` in their options are rebuilt with torchvision's 0.2."""
+
+
 def default_model_options(arch: str) -> dict[str, Any]:
     """Constructor options pomona uses for ``arch`` (stored in checkpoints, so a model is rebuilt
     exactly as it was trained). Fewer proposals than torchvision's defaults keep CPU training and
     inference affordable with the few fruit per image orchards have."""
     _check_arch(arch)
     if arch == "ssdlite-mobilenet":
-        return {"score_thresh": 0.01, "detections_per_img": 200, "topk_candidates": 300}
+        return {
+            "score_thresh": 0.01,
+            "detections_per_img": 200,
+            "topk_candidates": 300,
+            "anchor_min_ratio": SSD_MIN_RATIO,
+        }
     options: dict[str, Any] = {
         "box_score_thresh": 0.01,
         "box_detections_per_img": 200,
@@ -118,7 +131,8 @@ def build_detector(
         num_classes: classes including torchvision's background (``len(class_names) + 1``).
         input_size: the longer image side the model is fed (px); used for SSD's size.
         options: constructor keywords (default :func:`default_model_options`); ``anchor_sizes``
-            (list of per-level size lists) sets the RPN anchors of the MobileNet models.
+            (list of per-level size lists) sets the RPN anchors of the MobileNet models,
+            ``anchor_min_ratio`` the smallest SSDlite default box (:data:`SSD_MIN_RATIO`).
 
     Returns:
         a ``torch.nn.Module`` whose internal resize is disabled (see module docstring).
@@ -131,10 +145,15 @@ def build_detector(
         raise InputError("num_classes", "an integer >= 2 (classes + background)", repr(num_classes))
     opts = dict(default_model_options(arch) if options is None else options)
     anchor_sizes = opts.pop("anchor_sizes", None)
+    min_ratio = opts.pop("anchor_min_ratio", None)
     size = int(input_size)
     common: dict[str, Any] = {"weights": None, "weights_backbone": None, "num_classes": num_classes}
     if arch == "ssdlite-mobilenet":
         model = det.ssdlite320_mobilenet_v3_large(**common)
+        if min_ratio is not None:  # same boxes per cell as torchvision's (0.2, 0.95) generator
+            model.anchor_generator = det.anchor_utils.DefaultBoxGenerator(
+                [[2, 3] for _ in range(6)], min_ratio=float(min_ratio), max_ratio=0.95
+            )
         for key, value in opts.items():  # SSD's keywords would also reach its backbone
             if not hasattr(model, key):
                 raise InputError("options", f"SSD attributes {sorted(opts)}", repr(key))
