@@ -241,6 +241,13 @@ def test_shipped_config_uses_the_silhouette_model() -> None:
     p = StereoParams.from_dict(params)
     assert p.centre_model == "silhouette"
     assert p.ncc_threshold < StereoParams().ncc_threshold  # measured: more matches, same accuracy
+    assert p.silhouette_accept_ncc is not None  # measured: more matches on both seeds
+    assert p.silhouette_accept_ncc < p.ncc_threshold
+    from pomona.stereo.experiments import METHODS
+
+    assert p == METHODS["proposed+subpixel+silhouette+t0.3+pyramid+route"].replace(
+        surface_to_centre=None
+    )
 
 
 def test_eval_method_subset() -> None:
@@ -262,3 +269,39 @@ def test_eval_method_subset() -> None:
     tru = np.array(r["truth_center_m"])[ok]
     # quarter resolution (fx = 400 px): the silhouettes still place the centres within 2 cm
     assert np.median(np.abs(est[:, 2] - tru[:, 2])) < 0.02
+
+
+def test_second_acceptance_route_by_silhouette_agreement() -> None:
+    c = np.array([0.05, 0.0, 1.0])
+    frame, ldet, rdet = _textured_pair(c, False)
+    strict = StereoParams(min_depth_m=0.3, centre_model="silhouette", ncc_threshold=1.0)
+    plain = localise_pair(frame, detections=(ldet, rdet), params=strict)
+    assert plain.fruits[0].center_m is None  # the peak is below a threshold of 1
+    assert plain.detections is not None
+    assert str(plain.detections.data["match_status"][0]) == "low-score"
+    route = strict.replace(silhouette_accept_ncc=0.2)
+    res = localise_pair(frame, detections=(ldet, rdet), params=route)
+    got = res.fruits[0].center_m
+    assert got is not None
+    assert float(np.linalg.norm(got - c)) < 2e-3
+    # a right silhouette of another size is no evidence: the route refuses
+    assert rdet.masks is not None
+    small = rdet.masks[0].copy()
+    rows, cols = np.nonzero(small)
+    cy, cx = rows.mean(), cols.mean()
+    yy, xx = np.mgrid[0 : small.shape[0], 0 : small.shape[1]]
+    small &= (yy - cy) ** 2 + (xx - cx) ** 2 <= (0.7 * (rows.max() - rows.min()) / 2) ** 2
+    other = Detections(np.asarray(rdet.xyxy_px), masks=small[None])
+    refused = localise_pair(frame, detections=(ldet, other), params=route)
+    assert refused.fruits[0].center_m is None
+    # below the route's own floor: refused too
+    floor = localise_pair(
+        frame, detections=(ldet, rdet), params=strict.replace(silhouette_accept_ncc=0.999)
+    )
+    assert floor.fruits[0].center_m is None
+
+
+def test_silhouette_route_parameters_are_checked() -> None:
+    with pytest.raises(InputError):
+        StereoParams(ncc_threshold=0.3, silhouette_accept_ncc=0.4)
+    assert StereoParams(ncc_threshold=0.3, silhouette_accept_ncc=0.15).silhouette_accept_ncc == 0.15

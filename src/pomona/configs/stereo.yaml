@@ -5,8 +5,9 @@ description: >
   matching labels (Algorithm 1) → NCC along the rows with the epipolar and ordering constraints,
   sub-pixel disparity → triangulation (eq. 2) → fruit centres in the left camera frame from the
   fruit's silhouettes in both images (centre_model: silhouette; "sphere" is the spheroid NCC
-  model, "offset" 002's label-centre feature point), NCC threshold 0.3, coarse-to-fine search:
-  the measured best of `pomona eval stereo` (docs/stereo.md).
+  model, "offset" 002's label-centre feature point), NCC threshold 0.3 (or >= 0.15 where the
+  fruit's two silhouettes agree at the peak's disparity), coarse-to-fine search: the measured
+  best of `pomona eval stereo` (docs/stereo.md).
 input: stereo
 stages:
   - name: stereo-localise
@@ -24,3 +25,4 @@ stages:
       lr_tol_px: 2.0
       pyramid: true
       centre_model: silhouette
+      silhouette_accept_ncc: 0.15   # second route: NCC >= 0.15 when both silhouettes agree

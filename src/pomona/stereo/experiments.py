@@ -11,9 +11,10 @@ image (002's "pairs").
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -74,6 +75,9 @@ METHODS: dict[str, StereoParams] = {
     "proposed+subpixel+silhouette+t0.3+pyramid": _SUB.replace(
         centre_model="silhouette", ncc_threshold=0.3, pyramid=True
     ),
+    "proposed+subpixel+silhouette+t0.3+pyramid+route": _SUB.replace(
+        centre_model="silhouette", ncc_threshold=0.3, pyramid=True, silhouette_accept_ncc=0.15
+    ),
     "proposed+subpixel+silhouette+clahe": _SUB.replace(centre_model="silhouette", contrast="clahe"),
 }
 """The compared methods: 002's previous method (raw box template), Algorithm 1 as printed
@@ -82,8 +86,10 @@ variants: sub-pixel parabola, left–right check, coarse-to-fine pyramid, eq. 1 
 fruit mask (``masked``: ±6 px refinement; ``masked-ncc``: over the whole range), the sphere
 model of the fruit centre (``sphere``), a lower NCC threshold (``t0.2``, ``t0.3``), a Gaussian
 prefilter of σ = 3 px before the search (``blur3``), the silhouette centre model
-(``silhouette``, :mod:`pomona.stereo.silhouette`) and CLAHE before the search (``clahe``).
-``proposed+subpixel+silhouette+t0.3+pyramid`` is the shipped ``stereo`` config."""
+(``silhouette``, :mod:`pomona.stereo.silhouette`), CLAHE before the search (``clahe``) and
+the second acceptance route (``route``: NCC >= 0.15 and the two silhouettes agree,
+``StereoParams.silhouette_accept_ncc``). ``proposed+subpixel+silhouette+t0.3+pyramid+route`` is
+the shipped ``stereo`` config."""
 
 
 def _methods(names: tuple[str, ...] | None) -> dict[str, StereoParams]:
@@ -240,10 +246,38 @@ def _fig9_counts(results: list[dict[str, Any]], pick: list[NDArray[np.bool_]]) -
 def bench_stereo(
     seed: int, scale: float, pad: float, repeats: int, methods: tuple[str, ...] | None = None
 ) -> dict[str, Any]:
-    """ms per pair on one thread for ~20 fruit: matching + triangulation, and SGBM."""
+    """ms per pair on one thread for ~20 fruit: matching + triangulation, and SGBM.
+
+    One thread for OpenCV and for numpy's BLAS too (``threadpoolctl``, when installed: on a
+    loaded machine BLAS worker threads otherwise cost more than the small products they
+    share)."""
     from pomona.synth import generate_scene, render_stereo
 
     cv2.setNumThreads(1)
+    with _one_blas_thread():
+        return _bench_stereo(seed, scale, pad, repeats, methods, generate_scene, render_stereo)
+
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    try:
+        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
+    except ImportError:  # pragma: no cover - a dependency of scikit-learn
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+def _bench_stereo(
+    seed: int,
+    scale: float,
+    pad: float,
+    repeats: int,
+    methods: tuple[str, ...] | None,
+    generate_scene: Any,
+    render_stereo: Any,
+) -> dict[str, Any]:
     s = render_stereo(
         generate_scene(
             "stereo-orchard", seed=seed, condition="CN", n_fruits=20, resolution_scale=scale

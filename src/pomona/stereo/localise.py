@@ -12,6 +12,7 @@ radii further along its viewing ray, the radius estimated from the box size at t
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ from pomona.errors import InputError, PomonaError
 from pomona.stereo.detect import Detector, colour_detector
 from pomona.stereo.match import MatchOutcome, match_labels
 from pomona.stereo.params import StereoParams
-from pomona.stereo.silhouette import silhouette_centre
+from pomona.stereo.silhouette import SilhouetteFit, silhouette_centre
 from pomona.stereo.sphere import SphereFit, fruit_circle_px, sphere_refine
 from pomona.stereo.zoom import box_pixels, window_zoom
 
@@ -260,6 +261,25 @@ def localise_rectified(
         mr = np.asarray(cv2.GaussianBlur(right_grey, (0, 0), sig), dtype=np.uint8)
     if params.contrast != "none":
         ml, mr = _contrast(ml, params.contrast), _contrast(mr, params.contrast)
+    second_route = None
+    if (
+        params.silhouette_accept_ncc is not None
+        and left.masks is not None
+        and right is not None
+        and right.masks is not None
+    ):
+        left_px = box_pixels(left.xyxy_px, shape)
+        right_det = right
+
+        def second_route(i: int, disparity_px: float) -> bool:
+            fit = _silhouette_pair(left, right_det, i, disparity_px, left_px, shape, rig)
+            return fit is not None and _silhouettes_agree(
+                fit,
+                disparity_px,
+                axis_tol=params.silhouette_axis_tol,
+                disparity_tol_radii=params.silhouette_disparity_tol_radii,
+            )
+
     match = match_labels(
         ml,
         mr,
@@ -269,6 +289,7 @@ def localise_rectified(
         params=params,
         right_boxes_xyxy_px=None if right is None else np.asarray(right.xyxy_px),
         masks=left.masks,
+        second_route=second_route,
     )
     t2 = time.perf_counter()
     uv = (
@@ -330,13 +351,16 @@ def _centres(
             win = left.masks[i, r0 : r1 + 1, c0 : c1 + 1]
             if not win.any():
                 continue
-            if params.centre_model == "silhouette" and np.isfinite(match.disparity_px[i]):
+            matched = math.isfinite(float(match.disparity_px[i]))
+            if not matched and params.centre_model != "offset":
+                continue  # no feature point: the centre stays NaN whatever the radius
+            if params.centre_model == "silhouette" and matched:
                 sil = _silhouette(left, right, match, i, px, shape, rig)
                 if sil is not None:
                     fits[i] = sil
                     radius_px[i] = sil.radius_px
                     continue
-            if params.centre_model != "offset" and np.isfinite(match.disparity_px[i]):
+            if params.centre_model != "offset":
                 fit = sphere_refine(
                     left_grey,
                     right_grey,
@@ -371,6 +395,16 @@ def _centres(
     return centres, score
 
 
+def _box_pixels_one(xyxy: NDArray[np.float64], shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """:func:`pomona.stereo.zoom.box_pixels` of one box, in Python scalars."""
+    h, w = shape
+    c0 = min(max(math.ceil(float(xyxy[0])), 0), w - 1)
+    r0 = min(max(math.ceil(float(xyxy[1])), 0), h - 1)
+    c1 = max(min(max(math.floor(float(xyxy[2])), 0), w - 1), c0)
+    r1 = max(min(max(math.floor(float(xyxy[3])), 0), h - 1), r0)
+    return c0, r0, c1, r1
+
+
 def _others(det: Detections, i: int, window: tuple[int, int, int, int]) -> NDArray[np.bool_] | None:
     """Pixels of the masks other than ``i`` in an inclusive pixel window ``(c0, r0, c1, r1)``
     (only the detections whose boxes reach the window are read); None if there are none."""
@@ -393,14 +427,13 @@ def _right_fruit(
     left_win: NDArray[np.bool_],
     origin_uv: tuple[int, int],
     right: Detections,
-    match: MatchOutcome,
-    i: int,
+    disparity_px: float,
     shape: tuple[int, int],
 ) -> int:
     """The right fruit whose mask overlaps most the left fruit's mask shifted by the matched
     disparity (the matched box can hold several fruit of a cluster); −1 if none overlaps."""
     assert right.masks is not None
-    d = round(float(match.disparity_px[i]))
+    d = round(float(disparity_px))
     c0, r0 = origin_uv
     h, w = left_win.shape
     u0 = c0 - d
@@ -420,6 +453,40 @@ def _right_fruit(
     return best
 
 
+def _silhouette_pair(
+    left: Detections,
+    right: Detections,
+    i: int,
+    disparity_px: float,
+    left_px: NDArray[np.int64],
+    shape: tuple[int, int],
+    rig: StereoRig,
+) -> SilhouetteFit | None:
+    """The silhouettes of left fruit ``i`` and of the right fruit under it at ``disparity_px``
+    (:func:`_right_fruit`); None where there is none or either fit fails."""
+    assert left.masks is not None
+    assert right.masks is not None
+    c0, r0, c1, r1 = (int(v) for v in left_px[i])
+    l_own = left.masks[i, r0 : r1 + 1, c0 : c1 + 1]
+    j = _right_fruit(l_own, (c0, r0), right, disparity_px, shape)
+    if j < 0:
+        return None
+    q0, s0, q1, s1 = _box_pixels_one(np.asarray(right.xyxy_px)[j], shape)
+    r_own = right.masks[j, s0 : s1 + 1, q0 : q1 + 1]
+    l_other = _others(left, i, (c0, r0, c1, r1))
+    r_other = _others(right, j, (q0, s0, q1, s1))
+    return silhouette_centre(
+        l_own,
+        (c0, r0),
+        r_own,
+        (q0, s0),
+        rig.left,
+        shape,
+        left_blocked=l_other,
+        right_blocked=r_other,
+    )
+
+
 def _silhouette(
     left: Detections,
     right: Detections | None,
@@ -433,29 +500,27 @@ def _silhouette(
     :class:`SphereFit` (score 1); None where there is no right mask or the fit fails."""
     if right is None or right.masks is None or left.masks is None or match.right_index[i] < 0:
         return None
-    c0, r0, c1, r1 = (int(v) for v in left_px[i])
-    j = _right_fruit(left.masks[i, r0 : r1 + 1, c0 : c1 + 1], (c0, r0), right, match, i, shape)
-    if j < 0:
-        return None
-    rpx = box_pixels(np.asarray(right.xyxy_px)[j : j + 1], shape)[0]
-    q0, s0, q1, s1 = (int(v) for v in rpx)
-    l_own = left.masks[i, r0 : r1 + 1, c0 : c1 + 1]
-    r_own = right.masks[j, s0 : s1 + 1, q0 : q1 + 1]
-    l_other = _others(left, i, (c0, r0, c1, r1))
-    r_other = _others(right, j, (q0, s0, q1, s1))
-    fit = silhouette_centre(
-        l_own,
-        (c0, r0),
-        r_own,
-        (q0, s0),
-        rig.left,
-        shape,
-        left_blocked=l_other,
-        right_blocked=r_other,
-    )
+    fit = _silhouette_pair(left, right, i, float(match.disparity_px[i]), left_px, shape, rig)
     if fit is None:
         return None
     return SphereFit(fit.d_centre_px, 1.0, fit.u_px, fit.v_px, fit.radius_px)
+
+
+def _silhouettes_agree(
+    fit: SilhouetteFit, disparity_px: float, *, axis_tol: float, disparity_tol_radii: float
+) -> bool:
+    """Whether a fruit's two silhouette ellipses are those of one fruit seen at
+    ``disparity_px``: the same semi-axes within ``axis_tol`` (relative; a rectified pair sees
+    a fruit at one distance) and the silhouette disparity within ``disparity_tol_radii``
+    semi-minor axes of the NCC peak's (the rows already agree, :func:`silhouette_centre`)."""
+    fl, fr = fit.left, fit.right
+    big = max(fl.semi_major_px, fr.semi_major_px)
+    small = max(fl.semi_minor_px, fr.semi_minor_px)
+    return bool(
+        abs(fl.semi_major_px - fr.semi_major_px) <= axis_tol * big
+        and abs(fl.semi_minor_px - fr.semi_minor_px) <= axis_tol * small
+        and abs((fl.u_px - fr.u_px) - disparity_px) <= disparity_tol_radii * fit.radius_px
+    )
 
 
 # -- batches --------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ Fruit that fail are reported with their reason, never guessed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -63,49 +64,108 @@ class MatchOutcome:
         return np.array([s == "matched" for s in self.status], dtype=bool)
 
 
-def _right_index(u: float, v: float, boxes: NDArray[np.float64] | None, tol: float) -> int:
-    if boxes is None or boxes.shape[0] == 0:
+@dataclass(frozen=True, slots=True)
+class _GrownBoxes:
+    """Boxes (M, 4) grown by a tolerance on every side, with their centres (computed once per
+    pair for :func:`_right_index` and :func:`_allowed`)."""
+
+    u0: NDArray[np.float64]
+    v0: NDArray[np.float64]
+    u1: NDArray[np.float64]
+    v1: NDArray[np.float64]
+    cu: NDArray[np.float64]
+    cv: NDArray[np.float64]
+
+    @staticmethod
+    def of(boxes: NDArray[np.float64], tol: float) -> _GrownBoxes:
+        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        return _GrownBoxes(
+            b[:, 0] - tol,
+            b[:, 1] - tol,
+            b[:, 2] + tol,
+            b[:, 3] + tol,
+            0.5 * (b[:, 0] + b[:, 2]),
+            0.5 * (b[:, 1] + b[:, 3]),
+        )
+
+
+def _right_index(u: float, v: float, boxes: _GrownBoxes | None) -> int:
+    """The (grown) box holding ``(u, v)`` whose centre is nearest; −1 if none."""
+    if boxes is None or boxes.u0.shape[0] == 0:
         return -1
-    inside = (
-        (boxes[:, 0] - tol <= u)
-        & (u <= boxes[:, 2] + tol)
-        & (boxes[:, 1] - tol <= v)
-        & (v <= boxes[:, 3] + tol)
-    )
+    inside = (boxes.u0 <= u) & (u <= boxes.u1) & (boxes.v0 <= v) & (v <= boxes.v1)
     idx = np.flatnonzero(inside)
     if idx.size == 0:
         return -1
-    cx = 0.5 * (boxes[idx, 0] + boxes[idx, 2])
-    cy = 0.5 * (boxes[idx, 1] + boxes[idx, 3])
+    cx = boxes.cu[idx]
+    cy = boxes.cv[idx]
     return int(idx[np.argmin((cx - u) ** 2 + (cy - v) ** 2)])
 
 
-def _allowed(
-    u: NDArray[np.float64], v: float, boxes: NDArray[np.float64], tol: float
-) -> NDArray[np.bool_] | None:
-    """Which candidate window centres ``(u[k], v)`` lie in one of ``boxes`` (± tol); None if no
-    box shares the row."""
-    rb = boxes[(boxes[:, 1] - tol <= v) & (v <= boxes[:, 3] + tol)]
-    if rb.shape[0] == 0:
+FLAT_BY_RANGE_MAX_PX = 250_000
+"""Up to this many pixels a uint8 template is flat (std < :data:`FLAT_STD`) exactly when its
+minimum equals its maximum (one grey level off in n pixels gives std ≈ 1/√n ≥ 0.002)."""
+
+
+def _flat(tmpl: NDArray[np.uint8]) -> bool:
+    """``std(tmpl) < FLAT_STD``, by one min/max pass where that is exact."""
+    if tmpl.dtype == np.uint8 and tmpl.size <= FLAT_BY_RANGE_MAX_PX:
+        lo, hi = cv2.minMaxLoc(tmpl)[:2]
+        return bool(lo == hi)
+    return float(tmpl.std()) < FLAT_STD
+
+
+def _allowed(u: NDArray[np.float64], v: float, boxes: _GrownBoxes) -> NDArray[np.bool_] | None:
+    """Which candidate window centres ``(u[k], v)`` lie in one of the (grown) ``boxes``; None
+    if no box shares the row.
+
+    ``u`` is strictly monotonic (the centres of consecutive disparities), so each box covers
+    one run of it, found by binary search (the same comparisons ``u0 <= u <= u1``)."""
+    rows = np.flatnonzero((boxes.v0 <= v) & (v <= boxes.v1))
+    if rows.size == 0:
         return None
-    inside = (rb[None, :, 0] - tol <= u[:, None]) & (u[:, None] <= rb[None, :, 2] + tol)
-    return np.asarray(inside.any(axis=1), dtype=bool)
+    desc = u.size > 1 and bool(u[0] > u[-1])
+    ua = u[::-1] if desc else u
+    lo = np.searchsorted(ua, boxes.u0[rows], side="left")  # first ua >= u0
+    hi = np.searchsorted(ua, boxes.u1[rows], side="right")  # first ua > u1
+    keep = lo < hi
+    n = u.size + 1
+    marks = np.bincount(lo[keep], minlength=n) - np.bincount(hi[keep], minlength=n)
+    inside = np.cumsum(marks[:-1]) > 0
+    out: NDArray[np.bool_] = inside[::-1] if desc else inside
+    return out
 
 
-def _level(
-    pyramid: dict[int, tuple[NDArray[np.uint8], NDArray[np.uint8]]],
-    left: NDArray[np.uint8],
-    right: NDArray[np.uint8],
-    k: int,
-) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    if k not in pyramid:
+Pyramid = dict[tuple[int, int], NDArray[np.uint8]]
+"""Downsampled images of one pair, by (level k, 0 = left / 1 = right), built on first use."""
+
+
+def _level(pyramid: Pyramid, image: NDArray[np.uint8], which: int, k: int) -> NDArray[np.uint8]:
+    """``image`` (the pair's left for ``which`` 0, right for 1) area-averaged by 2^k."""
+    key = (k, which)
+    if key not in pyramid:
         s = 2**k
-        size = (max(1, left.shape[1] // s), max(1, left.shape[0] // s))
-        pyramid[k] = (
-            np.asarray(cv2.resize(left, size, interpolation=cv2.INTER_AREA), dtype=np.uint8),
-            np.asarray(cv2.resize(right, size, interpolation=cv2.INTER_AREA), dtype=np.uint8),
+        size = (max(1, image.shape[1] // s), max(1, image.shape[0] // s))
+        pyramid[key] = np.asarray(
+            cv2.resize(image, size, interpolation=cv2.INTER_AREA), dtype=np.uint8
         )
-    return pyramid[k]
+    return pyramid[key]
+
+
+def _level_window(
+    image: NDArray[np.uint8], k: int, window: tuple[int, int, int, int]
+) -> NDArray[np.uint8] | None:
+    """The window ``(c0, r0, c1, r1)`` of ``image`` at level k without the whole level, when
+    the image size is a multiple of 2^k (area averaging by an integer factor is then blockwise,
+    so the crop's pixels equal the level's); None otherwise."""
+    s = 2**k
+    h, w = image.shape[:2]
+    if h % s or w % s:
+        return None
+    c0, r0, c1, r1 = window
+    crop = image[r0 * s : (r1 + 1) * s, c0 * s : (c1 + 1) * s]
+    size = (c1 - c0 + 1, r1 - r0 + 1)
+    return np.asarray(cv2.resize(crop, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
 
 
 def _search(
@@ -117,7 +177,7 @@ def _search(
     d_max: int,
     allowed: NDArray[np.bool_] | None,
     params: StereoParams,
-    pyramid: dict[int, tuple[NDArray[np.uint8], NDArray[np.uint8]]],
+    pyramid: Pyramid,
     sign: int = 1,
     mask: NDArray[np.bool_] | None = None,
 ) -> RowSearch:
@@ -142,21 +202,28 @@ def _search(
             mask=mask,
         )
     s = 2**k
-    # the pyramid is cached for (left, right) of the pair; sign −1 searches right → left
-    a, b = _level(pyramid, *((left, right) if sign == 1 else (right, left)), k)
-    lk, rk = (a, b) if sign == 1 else (b, a)
+    # the levels are cached per pair (``left``/``right`` here are the search's source and
+    # destination: the pair's right and left for sign −1); the source is read at the
+    # template's window only
+    src_id, dst_id = (0, 1) if sign == 1 else (1, 0)
+    rk = _level(pyramid, right, dst_id, k)
+    lk_h, lk_w = max(1, left.shape[0] // s), max(1, left.shape[1] // s)
     uc, vc = 0.5 * (c0 + c1), 0.5 * (r0 + r1)
     twk, thk = max(3, round(tw / s)), max(3, round(th / s))
     uck, vck = (uc + 0.5) / s - 0.5, (vc + 0.5) / s - 0.5
-    c0k = min(max(0, round(uck - (twk - 1) / 2)), lk.shape[1] - twk)
-    r0k = min(max(0, round(vck - (thk - 1) / 2)), lk.shape[0] - thk)
+    c0k = min(max(0, round(uck - (twk - 1) / 2)), lk_w - twk)
+    r0k = min(max(0, round(vck - (thk - 1) / 2)), lk_h - thk)
+    window_k = (c0k, r0k, c0k + twk - 1, r0k + thk - 1)
+    template_k = None if (k, src_id) in pyramid else _level_window(left, k, window_k)
+    lk = left if template_k is not None else _level(pyramid, left, src_id, k)
     dk_min, dk_max = d_min // s, -(-d_max // s)
     allowed_k = None
     if allowed is not None:
         dks = np.arange(dk_min, dk_max + 1)
-        idx = np.clip(dks * s - d_min, 0, allowed.size - 1)
-        lo_idx = np.clip(idx - s // 2, 0, allowed.size - 1)
-        hi_idx = np.clip(idx + s // 2, 0, allowed.size - 1)
+        top = allowed.size - 1  # np.minimum/maximum: np.clip's dispatch costs more here
+        idx = np.minimum(np.maximum(dks * s - d_min, 0), top)
+        lo_idx = np.minimum(np.maximum(idx - s // 2, 0), top)
+        hi_idx = np.minimum(np.maximum(idx + s // 2, 0), top)
         csum = np.concatenate([[0], np.cumsum(allowed)])
         allowed_k = (csum[hi_idx + 1] - csum[lo_idx]) > 0
     mask_k = None
@@ -166,13 +233,14 @@ def _search(
     coarse = search_row(
         lk,
         rk,
-        (c0k, r0k, c0k + twk - 1, r0k + thk - 1),
+        window_k,
         d_min=dk_min,
         d_max=dk_max,
         sign=sign,
         allowed=allowed_k,
         subpixel=False,
         mask=mask_k,
+        template=template_k,
     )
     if not math.isfinite(coarse.disparity_px):
         return coarse
@@ -250,6 +318,7 @@ def match_labels(
     params: StereoParams,
     right_boxes_xyxy_px: NDArray[np.float64] | None = None,
     masks: NDArray[np.bool_] | None = None,
+    second_route: Callable[[int, float], bool] | None = None,
 ) -> MatchOutcome:
     """Match every left window in the right image (NCC along rows + constraints).
 
@@ -261,6 +330,9 @@ def match_labels(
         focal_px, baseline_m: of the rectified rig (for the disparity range).
         params: thresholds and switches.
         right_boxes_xyxy_px: (M, 4) fruit recognised in the right image, or None.
+        second_route: ``(i, disparity) -> accepted`` for peaks below ``params.ncc_threshold``
+            but at least ``params.silhouette_accept_ncc`` (the silhouette agreement of
+            :func:`pomona.stereo.localise.localise_rectified`); None: threshold only (002).
     """
     n = windows_px.shape[0]
     fb = focal_px * baseline_m
@@ -270,30 +342,34 @@ def match_labels(
     score = np.full(n, -1.0)
     status = ["no-candidate"] * n
     right_idx = np.full(n, -1, dtype=np.int64)
-    pyramid: dict[int, tuple[NDArray[np.uint8], NDArray[np.uint8]]] = {}
+    pyramid: Pyramid = {}
     use_right = params.require_right_detection and right_boxes_xyxy_px is not None
     rboxes = right_boxes_xyxy_px if right_boxes_xyxy_px is not None else None
     ds = np.arange(d_min, d_max + 1, dtype=np.float64)
-    lboxes = np.stack(
-        [
-            windows_px[:, 0] - 0.5,
-            windows_px[:, 1] - 0.5,
-            windows_px[:, 2] + 0.5,
-            windows_px[:, 3] + 0.5,
-        ],
-        axis=1,
-    ).astype(np.float64)
-    for i in range(n):
-        c0, r0, c1, r1 = (int(v) for v in windows_px[i])
+    tol = params.right_box_tol_px
+    grown_right = None if rboxes is None else _GrownBoxes.of(rboxes, tol)
+    grown_left: _GrownBoxes | None = None
+    if params.lr_check and use_right:
+        lboxes = np.stack(
+            [
+                windows_px[:, 0] - 0.5,
+                windows_px[:, 1] - 0.5,
+                windows_px[:, 2] + 0.5,
+                windows_px[:, 3] + 0.5,
+            ],
+            axis=1,
+        ).astype(np.float64)
+        grown_left = _GrownBoxes.of(lboxes, tol)
+    for i, (c0, r0, c1, r1) in enumerate(np.asarray(windows_px, dtype=np.int64).tolist()):
         tmpl = left_grey[r0 : r1 + 1, c0 : c1 + 1]
-        if float(tmpl.std()) < FLAT_STD:
+        if _flat(tmpl):
             status[i] = "flat-template"
             continue
         uc = 0.5 * (c0 + c1)
         vc = 0.5 * (r0 + r1)
         allowed = None
-        if use_right and rboxes is not None:
-            allowed = _allowed(uc - ds, vc, rboxes, params.right_box_tol_px)
+        if use_right and grown_right is not None:
+            allowed = _allowed(uc - ds, vc, grown_right)
             if allowed is None:
                 continue
         tmask = None
@@ -313,14 +389,19 @@ def match_labels(
         if not math.isfinite(res.disparity_px):
             continue
         score[i] = res.score
-        if res.score < params.ncc_threshold:
+        if res.score < params.ncc_threshold and not (
+            second_route is not None
+            and params.silhouette_accept_ncc is not None
+            and res.score >= params.silhouette_accept_ncc
+            and second_route(i, res.disparity_px)
+        ):
             status[i] = "low-score"
             continue
         if params.lr_check:
             d_int = round(res.disparity_px)
             back_allowed = None
-            if use_right:  # symmetric: the backward match must land on a left fruit
-                back_allowed = _allowed(uc - d_int + ds, vc, lboxes, params.right_box_tol_px)
+            if grown_left is not None:  # symmetric: the backward match lands on a left fruit
+                back_allowed = _allowed(uc - d_int + ds, vc, grown_left)
             back = _search(
                 right_grey,
                 left_grey,
@@ -350,7 +431,7 @@ def match_labels(
         else:
             disp[i] = res.disparity_px
         status[i] = "matched"
-        right_idx[i] = _right_index(uc - res.disparity_px, vc, rboxes, params.right_box_tol_px)
+        right_idx[i] = _right_index(uc - res.disparity_px, vc, grown_right)
     if params.ordering:
         _ordering(windows_px, disp, score, status, right_idx)
     return MatchOutcome(disp, score, tuple(status), right_idx)

@@ -10,6 +10,7 @@ DFT. :func:`ncc_brute_force` is the literal double sum of eq. 1, for tests.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -60,11 +61,63 @@ def ncc_row_scores(
         )
     if band.shape[1] < template.shape[1]:
         raise InputError("band", f"at least {template.shape[1]} columns", describe_array(band))
+    n_pos = band.shape[1] - template.shape[1] + 1
+    if _direct_is_faster(template.shape[0], template.shape[1], n_pos):
+        return _ncc_direct(template, band)
     res = cv2.matchTemplate(band, template, cv2.TM_CCOEFF_NORMED)
     scores = np.asarray(res, dtype=np.float32).reshape(-1)
     # windows with zero variance give inf/NaN in OpenCV: they do not match
     scores[~np.isfinite(scores)] = -1.0
     return scores
+
+
+DIRECT_MAX_POSITIONS = 32
+"""At most this many positions (and at most a quarter of the template's width, at least
+:data:`DIRECT_MIN_PX` template pixels) :func:`ncc_row_scores` sums eq. 1 directly instead of
+``cv2.matchTemplate``, whose transform-based correlation costs about as much for a dozen
+positions as for hundreds (the short refinement searches of the coarse-to-fine search)."""
+
+DIRECT_MIN_PX = 1600
+"""Smallest template (pixels) for the direct sum (smaller ones are cheap for OpenCV)."""
+
+
+def _direct_is_faster(h: int, w: int, n_pos: int) -> bool:
+    return n_pos <= DIRECT_MAX_POSITIONS and 4 * n_pos <= w and h * w >= DIRECT_MIN_PX
+
+
+def _ncc_direct(
+    template: NDArray[np.uint8] | NDArray[np.float32], band: NDArray[np.uint8] | NDArray[np.float32]
+) -> NDArray[np.float32]:
+    """Eq. 1 at every horizontal position by direct sums in float64 (``cv2.TM_CCOEFF_NORMED``'s
+    value to float32 rounding; 0 where the template or the window is flat, as OpenCV gives).
+
+    ``NCC(k) = Σ t'·B_k / (‖t'‖ · sqrt(Σ B_k² − (Σ B_k)² / n))`` with ``t' = T − mean T``: the
+    numerator is one contraction over a strided view of the band (no copy), the window sums
+    come from the band's cumulated column sums (exact: integer sums in float64)."""
+    h, w = template.shape
+    n = h * w
+    n_pos = band.shape[1] - w + 1
+    t = template.astype(np.float64)
+    t -= t.mean()
+    t_norm = math.sqrt(float(np.einsum("rc,rc->", t, t)))
+    if not t_norm > 0:
+        return np.zeros(n_pos, dtype=np.float32)
+    b = np.ascontiguousarray(band, dtype=np.float64)
+    view = np.ndarray(
+        (h, n_pos, w), dtype=np.float64, buffer=b, strides=(b.strides[0], 8, 8)
+    )  # view[r, k, c] = b[r, k + c]
+    num = np.einsum("rc,rkc->k", t, view)
+    cum = np.zeros((2, b.shape[1] + 1))
+    np.cumsum(b.sum(axis=0), out=cum[0, 1:])
+    np.cumsum(np.einsum("rc,rc->c", b, b), out=cum[1, 1:])
+    s1, s2 = cum[:, w:] - cum[:, :-w]
+    var_n = n * s2 - s1 * s1  # n² × the window's variance, exact for uint8 sums
+    den = np.sqrt(np.maximum(var_n, 0.0)) * (t_norm / math.sqrt(n))
+    scores = np.divide(num, den, out=np.zeros(n_pos), where=var_n > 0)
+    np.minimum(scores, 1.0, out=scores)
+    np.maximum(scores, -1.0, out=scores)
+    out: NDArray[np.float32] = scores.astype(np.float32)
+    return out
 
 
 def masked_ncc_brute_force(template: ArrayLike, window: ArrayLike, mask: ArrayLike) -> float:
@@ -174,6 +227,7 @@ def search_row(
     allowed: NDArray[np.bool_] | None = None,
     subpixel: bool = True,
     mask: NDArray[np.bool_] | None = None,
+    template: NDArray[np.uint8] | None = None,
 ) -> RowSearch:
     """Find the template ``src[r0:r1+1, c0:c1+1]`` in ``dst`` along the same rows.
 
@@ -190,7 +244,12 @@ def search_row(
         subpixel: refine the best disparity with a parabola through its neighbours' scores.
         mask: optional (r1 − r0 + 1, c1 − c0 + 1) bool mask of the template pixels that vote
             (:func:`masked_ncc_row_scores`, e.g. the fruit's own pixels); None: eq. 1 as printed.
+        template: the template itself, (r1 − r0 + 1, c1 − c0 + 1), in place of ``src``'s
+            window (``src`` is then not read; the coarse-to-fine search passes the template's
+            window of a pyramid level it has not built).
     """
+    if sign not in (1, -1):
+        raise InputError("sign", "+1 (left → right) or −1 (right → left)", repr(sign))
     c0, r0, c1, r1 = window
     tw = c1 - c0 + 1
     width = dst.shape[1]
@@ -202,26 +261,31 @@ def search_row(
         inside &= allowed
     if not inside.any():
         return RowSearch(float("nan"), -1.0, ds[:0], np.zeros(0, np.float32))
-    template = src[r0 : r1 + 1, c0 : c1 + 1]
-    valid = inside.copy()
+    if template is None:
+        template = src[r0 : r1 + 1, c0 : c1 + 1]
+    elif template.shape != (r1 - r0 + 1, c1 - c0 + 1):
+        raise InputError(
+            "template", f"the window's shape {(r1 - r0 + 1, c1 - c0 + 1)}", describe_array(template)
+        )
+    valid = inside
     scores = np.full(ds.shape, -1.0, dtype=np.float32)
     # score each run of consecutive allowed disparities on its own narrow band (a run of
     # disparities is a run of start columns, descending for sign = +1)
     idx = np.flatnonzero(inside)
-    breaks = np.flatnonzero(np.diff(idx) != 1)
-    firsts = np.concatenate([[0], breaks + 1])
-    lasts = np.concatenate([breaks, [idx.size - 1]])
-    for a, b in zip(firsts.tolist(), lasts.tolist(), strict=True):
-        run = idx[a : b + 1]
-        lo = int(starts[run].min())
-        hi = int(starts[run].max())
+    breaks = np.flatnonzero(np.diff(idx) != 1).tolist()
+    firsts = [0, *(b + 1 for b in breaks)]
+    lasts = [*breaks, idx.size - 1]
+    for a, b in zip(firsts, lasts, strict=True):
+        i0, i1 = int(idx[a]), int(idx[b])  # the run is ds[i0 .. i1], all allowed
+        s0, s1 = int(starts[i0]), int(starts[i1])
+        lo, hi = min(s0, s1), max(s0, s1)
         sub = dst[r0 : r1 + 1, lo : hi + tw]
         res = (  # k ↔ start lo + k
             ncc_row_scores(template, sub)
             if mask is None
             else masked_ncc_row_scores(template, mask, sub)
         )
-        scores[run] = res[starts[run] - lo]
+        scores[i0 : i1 + 1] = res[::-1] if sign > 0 else res  # start = c0 − sign·d
     best = int(np.argmax(np.where(valid, scores, -np.inf)))
     d_best = float(ds[best])
     if subpixel and 0 < best < ds.size - 1 and valid[best - 1] and valid[best + 1]:

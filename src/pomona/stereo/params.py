@@ -67,6 +67,12 @@ class StereoParams:
         pyramid: coarse-to-fine search (not in 002; for speed): eq. 1 over the allowed range on
             a pair downsampled 2^k times (k <= 3, the template's short side staying
             >= ``pyramid_min_px``), then at full resolution over ±(2^k + 2) px of the peak.
+        silhouette_accept_ncc: a second acceptance route (not in 002; None: off): a peak below
+            ``ncc_threshold`` but at least this is accepted when the fruit's silhouette
+            ellipses in both images agree at its disparity (the right fruit under the shifted
+            left mask; semi-axes within ``silhouette_axis_tol``, silhouette disparity within
+            ``silhouette_disparity_tol_radii`` semi-minor axes of the peak's). Needs masks in
+            both images.
     """
 
     template: Literal["zoom", "box"] = "zoom"
@@ -90,6 +96,9 @@ class StereoParams:
     masked_radius_px: int = 6
     pyramid: bool = False
     pyramid_min_px: int = 12
+    silhouette_accept_ncc: float | None = None
+    silhouette_axis_tol: float = 0.1
+    silhouette_disparity_tol_radii: float = 0.5
 
     def __post_init__(self) -> None:
         if self.template not in ("zoom", "box"):
@@ -127,6 +136,14 @@ class StereoParams:
         if self.contrast not in ("none", "clahe", "gradient"):
             raise InputError(
                 "StereoParams.contrast", "'none', 'clahe' or 'gradient'", repr(self.contrast)
+            )
+        if self.silhouette_accept_ncc is not None and not (
+            -1.0 <= float(self.silhouette_accept_ncc) <= float(self.ncc_threshold)
+        ):
+            raise InputError(
+                "StereoParams.silhouette_accept_ncc",
+                "None or a number in [-1, ncc_threshold]",
+                repr(self.silhouette_accept_ncc),
             )
         if float(self.lr_tol_px) < 0 or float(self.right_box_tol_px) < 0:
             raise InputError("StereoParams tolerances", "numbers >= 0", "a negative tolerance")

@@ -25,6 +25,7 @@ the sphere model's error again and meets issue 7's ≤ 5 / ≤ 7.5 mm.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -60,6 +61,9 @@ RANSAC_TRIALS = 48
 """Five-point conic hypotheses tried (seeded sampling, so the fit is deterministic)."""
 
 
+_KERNEL_3X3 = np.ones((3, 3), np.uint8)
+
+
 def _outline(
     m: NDArray[np.bool_],
     origin_uv: tuple[int, int],
@@ -68,16 +72,23 @@ def _outline(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(kept outline points, all contour points), image coordinates."""
     contours, _ = cv2.findContours(m.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    pts = np.concatenate([c.reshape(-1, 2) for c in contours], axis=0)
+    pts = (
+        contours[0].reshape(-1, 2)
+        if len(contours) == 1
+        else np.concatenate([c.reshape(-1, 2) for c in contours], axis=0)
+    )
     u0, v0 = origin_uv
-    uu = pts[:, 0] + u0
-    vv = pts[:, 1] + v0
-    keep = (uu > 0) & (uu < image_hw[1] - 1) & (vv > 0) & (vv < image_hw[0] - 1)
+    every = (pts + np.array(origin_uv, dtype=pts.dtype)).astype(np.float64)
+    h, w = m.shape
+    keep: NDArray[np.bool_] | None = None
+    if not (u0 > 0 and v0 > 0 and u0 + w < image_hw[1] and v0 + h < image_hw[0]):
+        uu, vv = every[:, 0], every[:, 1]  # the window touches the image border
+        keep = (uu > 0) & (uu < image_hw[1] - 1) & (vv > 0) & (vv < image_hw[0] - 1)
     if blocked is not None and blocked.any():
-        near = cv2.dilate(blocked.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        keep &= ~near[pts[:, 1], pts[:, 0]]
-    every = np.stack([uu, vv], axis=1).astype(np.float64)
-    return every[keep], every
+        near = cv2.dilate(blocked.view(np.uint8), _KERNEL_3X3)
+        free = near[pts[:, 1], pts[:, 0]] == 0
+        keep = free if keep is None else keep & free
+    return (every if keep is None else every[keep]), every
 
 
 def outline_points_px(
@@ -129,12 +140,24 @@ def _arc_deg(points_px: NDArray[np.float64], u: float, v: float) -> float:
     if points_px.shape[0] < 2:
         return 0.0
     a = np.sort(np.arctan2(points_px[:, 1] - v, points_px[:, 0] - u))
-    gaps = np.diff(np.concatenate([a, a[:1] + 2 * math.pi]))
-    return float(360.0 - math.degrees(float(gaps.max())))
+    wrap = float(a[0] + 2 * math.pi) - float(a[-1])  # the gap across ±π
+    return float(360.0 - math.degrees(max(float(np.diff(a).max()), wrap)))
 
 
 def _design(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=-1)
+
+
+_MINOR_COLS = np.array([[j for j in range(6) if j != i] for i in range(6)])
+_MINOR_SIGNS = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+
+def _null_vectors(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Null vectors (T, 6) of (T, 5, 6) matrices: the signed 5×5 minors (the generalised cross
+    product; zero for a rank-deficient matrix), about 3× cheaper than a batched SVD."""
+    sub = a[:, :, _MINOR_COLS].transpose(0, 2, 1, 3)  # (T, 6, 5, 5)
+    out: NDArray[np.float64] = np.linalg.det(sub) * _MINOR_SIGNS
+    return out
 
 
 def _conic_centre(c: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -157,6 +180,29 @@ def _signed_distance(
     g = np.sqrt(gx * gx + gy * gy)
     out: NDArray[np.float64] = -sign[:, None] * f / np.maximum(g, 1e-300)
     return out
+
+
+def _within(
+    c: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], tol: float
+) -> NDArray[np.bool_]:
+    """``|Sampson distance| <= tol`` (T, K) of points (K,) to conics (T, 6), without the
+    square root and division of :func:`_signed_distance` (``f² <= tol²·|∇f|²``); the
+    gradients as products with ``(x, y, 1)``."""
+    xy1 = np.stack([x, y, np.ones_like(x)])  # (3, K)
+    f = c @ _design(x, y).T
+    gx = (c[:, (0, 1, 3)] * _GRAD_X) @ xy1
+    gy = (c[:, (1, 2, 4)] * _GRAD_Y) @ xy1
+    gx *= gx
+    gy *= gy
+    gx += gy
+    gx *= tol * tol
+    f *= f
+    out: NDArray[np.bool_] = f <= gx
+    return out
+
+
+_GRAD_X = np.array([2.0, 1.0, 1.0])
+_GRAD_Y = np.array([1.0, 2.0, 1.0])
 
 
 def _axis_ratio(c: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -186,13 +232,17 @@ def _ellipse_distance_px(
 
 
 def _refine(
-    pts_px: NDArray[np.float64], inliers: NDArray[np.bool_], inlier_px: float, rounds: int
+    pts_px: NDArray[np.float64],
+    inliers: NDArray[np.bool_] | None,
+    inlier_px: float,
+    rounds: int,
 ) -> tuple[tuple[float, float, float, float], NDArray[np.bool_]] | None:
-    """``cv2.fitEllipseDirect`` on the inliers, then the inliers of that ellipse, ``rounds``
-    times: ``((u, v, semi-major, semi-minor), inliers)``."""
+    """``cv2.fitEllipseDirect`` on the inliers (None: all points), then the inliers of that
+    ellipse, ``rounds`` times: ``((u, v, semi-major, semi-minor), inliers)``."""
+    all_in = inliers is None
     out: tuple[float, float, float, float] | None = None
-    for _ in range(rounds):
-        sel = pts_px[inliers].astype(np.float32)
+    for r in range(rounds):
+        sel = (pts_px if r == 0 and all_in else pts_px[inliers]).astype(np.float32)
         if sel.shape[0] < MIN_POINTS:
             return None
         (u, v), (w, h), ang = cv2.fitEllipseDirect(sel)
@@ -202,7 +252,17 @@ def _refine(
         inliers = np.abs(_ellipse_distance_px(pts_px, ell)) <= inlier_px
         out = (float(u), float(v), 0.5 * max(w, h), 0.5 * min(w, h))
     assert out is not None
+    assert inliers is not None
     return out, inliers
+
+
+@functools.lru_cache(maxsize=512)
+def _draws(seed: int, size: int, trials: int) -> NDArray[np.int64]:
+    """The seeded five-point draws of :func:`robust_ellipse` (``trials`` × 5 indices below
+    ``size``), generated once per (seed, size, trials); read-only."""
+    out = np.random.default_rng(seed).integers(0, size, (trials, 5))
+    out.flags.writeable = False
+    return out
 
 
 def robust_ellipse(
@@ -238,7 +298,7 @@ def robust_ellipse(
     if k < MIN_POINTS:
         return None
     fitted: tuple[tuple[float, float, float, float], NDArray[np.bool_]] | None = None
-    quick = _refine(pts, np.ones(k, dtype=bool), inlier_px, 1)
+    quick = _refine(pts, None, inlier_px, 1)
     if quick is not None and np.count_nonzero(quick[1]) >= 0.95 * k:
         fitted = quick  # (nearly) the whole outline is on one ellipse: not occluded
     else:
@@ -253,20 +313,16 @@ def robust_ellipse(
         hx = (hull[:, 0] - mean[0]) / scale
         hy = (hull[:, 1] - mean[1]) / scale
 
-        def holds(conics: NDArray[np.float64]) -> NDArray[np.bool_]:
-            return np.asarray((_signed_distance(conics, hx, hy) <= tol).all(axis=1), dtype=bool)
-
         x = (pts[:, 0] - mean[0]) / scale
         y = (pts[:, 1] - mean[1]) / scale
         hull_idx = cv2.convexHull(pts.astype(np.float32), returnPoints=False).reshape(-1)
         pool = hull_idx if hull_idx.size >= 8 else np.arange(k)
-        rng = np.random.default_rng(seed)
-        idx = pool[rng.integers(0, pool.size, (trials, 5))]
+        idx = pool[_draws(seed, int(pool.size), trials)]
         srt = np.sort(idx, axis=1)
         idx = idx[(np.diff(srt, axis=1) > 0).all(axis=1)]
         if idx.shape[0] == 0:
             return None
-        conics = np.linalg.svd(_design(x[idx], y[idx]))[2][:, -1, :]  # null vectors (T, 6)
+        conics = _null_vectors(_design(x[idx], y[idx]))  # the conics through each 5 (T, 6)
         ok = conics[:, 1] ** 2 - 4 * conics[:, 0] * conics[:, 2] < 0
         conics = conics[ok]
         if conics.shape[0] == 0:
@@ -274,22 +330,30 @@ def robust_ellipse(
         conics = conics[_axis_ratio(conics) >= min_axis_ratio]
         if conics.shape[0] == 0:
             return None
-        dist = _signed_distance(conics, x, y)  # (T, K)
-        inl = np.abs(dist) <= tol
-        counts = np.where(holds(conics), inl.sum(axis=1), -1)
+        inl = _within(conics, x, y, tol)  # (T, K)
+        counts = inl.sum(axis=1)
+        # the best supported conic that holds the whole mask (ties: the first drawn): the
+        # best of all first, usually the one; else all conics at once
         t = int(np.argmax(counts))
         if counts[t] < MIN_POINTS:
             return None
+        if not bool((_signed_distance(conics[t : t + 1], hx, hy) <= tol).all()):
+            holds = (_signed_distance(conics, hx, hy) <= tol).all(axis=1)
+            counts = np.where(holds, counts, -1)
+            t = int(np.argmax(counts))
+            if counts[t] < MIN_POINTS:
+                return None
         fitted = _refine(pts, inl[t], inlier_px, 2)
     if fitted is None:
         return None
     (u, v, a_, b_), inliers = fitted
-    if int(inliers.sum()) < MIN_POINTS or b_ < min_axis_ratio * a_:
+    n_in = int(np.count_nonzero(inliers))
+    if n_in < MIN_POINTS or b_ < min_axis_ratio * a_:
         return None
-    arc = _arc_deg(pts[inliers], u, v)
+    arc = _arc_deg(pts if n_in == k else pts[inliers], u, v)
     if arc < MIN_ARC_DEG:
         return None
-    return EllipseFit(u, v, a_, b_, int(inliers.sum()), arc)
+    return EllipseFit(u, v, a_, b_, n_in, arc)
 
 
 @dataclass(frozen=True, slots=True)
@@ -344,7 +408,7 @@ def silhouette_centre(
         (right_mask, right_origin_uv, right_blocked),
     ):
         m = np.asarray(mask, dtype=bool)
-        if m.ndim != 2 or int(m.sum()) < 16:
+        if m.ndim != 2 or np.count_nonzero(m) < 16:
             return None
         outline, contour = _outline(m, origin, image_hw, blocked)
         fit = robust_ellipse(outline, contour)
