@@ -403,36 +403,16 @@ def see_through_fraction(
     Returns:
         The fraction of the disc's pixels (1.0 for an empty disc).
     """
-    c = np.asarray(center_m, dtype=np.float64)
-    zc = float(c[2])
-    if zc <= radius_m:
-        return 1.0
-    pu = c[0] / zc * intrinsics.fx + intrinsics.cx
-    pv = c[1] / zc * intrinsics.fy + intrinsics.cy
-    rp = intrinsics.fx * radius_m / math.sqrt(zc * zc - radius_m * radius_m) * shrink
-    h, w = depth_m.shape
-    u0, u1 = int(max(pu - rp, 0)), int(min(pu + rp + 1, w))
-    v0, v1 = int(max(pv - rp, 0)), int(min(pv + rp + 1, h))
-    if u1 <= u0 or v1 <= v0:
-        return 1.0
-    vv, uu = np.mgrid[v0:v1, u0:u1]
-    x = (uu - intrinsics.cx) / intrinsics.fx
-    y = (vv - intrinsics.cy) / intrinsics.fy
-    dd = x * x + y * y + 1.0
-    dc = x * c[0] + y * c[1] + c[2]
-    disc = dc * dc - dd * (float(c @ c) - radius_m * radius_m)
-    z = depth_m[v0:v1, u0:u1]
-    inside = ((uu - pu) ** 2 + (vv - pv) ** 2 <= rp * rp) & (disc > 0)
-    n = int(inside.sum())
-    if n == 0:
-        return 1.0
-    zi = z[inside]
-    valid = np.isfinite(zi)
-    t = (dc[inside] - np.sqrt(disc[inside])) / dd[inside]  # z of the front surface (ray z = 1)
-    behind = int((zi[valid] - t[valid] > tol_m).sum())
-    if count_invalid:
-        behind += int((~valid).sum())
-    return float(behind / n)
+    st, empty = silhouette_fractions(
+        depth_m,
+        intrinsics,
+        center_m,
+        radius_m,
+        shrink=shrink,
+        tol_m=tol_m,
+        invalid_shrink=shrink,
+    )
+    return min(st + empty, 1.0) if count_invalid else st
 
 
 def silhouette_fractions(

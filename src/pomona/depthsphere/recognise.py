@@ -42,6 +42,7 @@ from pomona.core.camera import CameraIntrinsics
 from pomona.core.detections import Detections
 from pomona.core.frames import RGBDFrame
 from pomona.depthsphere.arcs import (
+    ArcFeatures,
     ArcTest,
     arc_features,
     arc_passes,
@@ -749,6 +750,29 @@ def successive_cuts(
     return out
 
 
+def _domain_features(
+    lab: NDArray[np.intp],
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    m: int,
+    arc: ArcTest,
+) -> tuple[F64, F64, F64, F64, ArcFeatures]:
+    """Pixel count, centroid (u, v), eccentricity (eq. 6) and arc features of ``m`` curve
+    domains, the pixels ``(us, vs)`` labelled ``lab`` (0..m−1)."""
+    fu = us.astype(np.float64)
+    fv = vs.astype(np.float64)
+    c = np.bincount(lab, minlength=m).astype(np.float64)
+    mu = np.bincount(lab, fu, m) / c
+    mv = np.bincount(lab, fv, m) / c
+    du, dv = fu - mu[lab], fv - mv[lab]
+    ecc = eccentricity_from_moments(
+        np.bincount(lab, du * du, m) / c,
+        np.bincount(lab, dv * dv, m) / c,
+        np.bincount(lab, du * dv, m) / c,
+    )
+    return c, mu, mv, ecc, arc_features(lab, fu, fv, m, inlier_px=arc.inlier_px)
+
+
 def _arc_domains_batch(
     us: NDArray[np.int32],
     vs: NDArray[np.int32],
@@ -799,18 +823,7 @@ def _arc_domains_batch(
     pix = gpix[keep]
     m = int(big.sum())
     label_cut = gcut[big]
-    fu = us[pix].astype(np.float64)
-    fv = vs[pix].astype(np.float64)
-    c = np.bincount(lab, minlength=m).astype(np.float64)
-    mu = np.bincount(lab, fu, m) / c
-    mv = np.bincount(lab, fv, m) / c
-    du, dv = fu - mu[lab], fv - mv[lab]
-    ecc = eccentricity_from_moments(
-        np.bincount(lab, du * du, m) / c,
-        np.bincount(lab, dv * dv, m) / c,
-        np.bincount(lab, du * dv, m) / c,
-    )
-    feats = arc_features(lab, fu, fv, m, inlier_px=arc.inlier_px)
+    c, mu, mv, ecc, feats = _domain_features(lab, us[pix], vs[pix], m, arc)
     rmax = np.array(
         [math.inf if max_radius_px is None else max_radius_px(cuts[k][0]) for k in label_cut]
     )
@@ -974,18 +987,7 @@ def _arc_domains_all(
     d_tile = t_id[gtile[dom]]
     d_agg = d_tile // nc
     d_k = d_tile % nc
-    fu = us[dpix].astype(np.float64)
-    fv = vs[dpix].astype(np.float64)
-    c = np.bincount(lab, minlength=m).astype(np.float64)
-    mu = np.bincount(lab, fu, m) / c
-    mv = np.bincount(lab, fv, m) / c
-    du, dv = fu - mu[lab], fv - mv[lab]
-    ecc = eccentricity_from_moments(
-        np.bincount(lab, du * du, m) / c,
-        np.bincount(lab, dv * dv, m) / c,
-        np.bincount(lab, du * dv, m) / c,
-    )
-    feats = arc_features(lab, fu, fv, m, inlier_px=arc.inlier_px)
+    c, mu, mv, ecc, feats = _domain_features(lab, us[dpix], vs[dpix], m, arc)
     rc = base[d_agg] + d_k.astype(np.float64) * step_m
     rmax = r_max_m * fx_px / rc
     ok = arc_passes(feats, arc, max_radius_px=rmax)
