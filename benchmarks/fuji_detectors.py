@@ -52,7 +52,7 @@ RECIPES: dict[str, dict[str, Any]] = {
     "ssdlite-mobilenet": {
         "imgsz": 512,
         "batch_size": 8,
-        "epochs": 4,
+        "epochs": 12,
         "optimizer": "adamw",
         "lr": 1e-3,
         "warmup_iters": 10,
