@@ -773,6 +773,61 @@ def _domain_features(
     return c, mu, mv, ecc, arc_features(lab, fu, fv, m, inlier_px=arc.inlier_px)
 
 
+def _curve_domains(
+    lab: NDArray[np.intp],
+    pix: NDArray[np.int64],
+    us: NDArray[np.int32],
+    vs: NDArray[np.int32],
+    count: F64,
+    mu: F64,
+    mv: F64,
+    ecc: F64,
+    feats: ArcFeatures,
+    ok: NDArray[np.bool_],
+    cut_radius_m: F64,
+    cut_depth_mm: F64,
+    *,
+    keep_failed: bool,
+) -> list[tuple[int, CurveDomain]]:
+    """``(k, CurveDomain)`` of the domains ``k`` (all, or the passing ones unless
+    ``keep_failed``) from :func:`_domain_features` and :func:`arc_passes`; a passing domain keeps
+    its arc's inliers only. ``pix`` indexes ``us``/``vs`` for each labelled pixel."""
+    m = int(count.size)
+    order = np.argsort(lab, kind="stable")
+    bounds = np.searchsorted(lab[order], np.arange(m + 1)).tolist()
+    # Python floats once per array (float(x[k]) per domain is the slow part here)
+    rc_l, l_mm_l, ecc_l = cut_radius_m.tolist(), cut_depth_mm.tolist(), ecc.tolist()
+    mu_l, mv_l, cnt_l = mu.tolist(), mv.tolist(), count.astype(np.int64).tolist()
+    cu_l, cv_l, r_l = feats.center_u.tolist(), feats.center_v.tolist(), feats.radius_px.tolist()
+    rms_l, span_l = feats.rms_px.tolist(), feats.span_deg.tolist()
+    n_in_l, ok_l = feats.n_inliers.astype(np.int64).tolist(), ok.tolist()
+    out: list[tuple[int, CurveDomain]] = []
+    for k in range(m) if keep_failed else np.flatnonzero(ok).tolist():
+        idx = order[bounds[k] : bounds[k + 1]]
+        if ok_l[k]:
+            idx = idx[feats.inlier[idx]]
+        sel = pix[idx]
+        out.append(
+            (
+                k,
+                CurveDomain(
+                    cut_radius_m=rc_l[k],
+                    cut_depth_mm=l_mm_l[k],
+                    pixel_count=n_in_l[k] if ok_l[k] else cnt_l[k],
+                    eccentricity=ecc_l[k],
+                    centroid_px=(mu_l[k], mv_l[k]),
+                    circle_px=(cu_l[k], cv_l[k], r_l[k]),
+                    circle_rms_px=rms_l[k],
+                    passed=ok_l[k],
+                    us=us[sel],
+                    vs=vs[sel],
+                    span_deg=span_l[k],
+                ),
+            )
+        )
+    return out
+
+
 def _arc_domains_batch(
     us: NDArray[np.int32],
     vs: NDArray[np.int32],
@@ -828,33 +883,14 @@ def _arc_domains_batch(
         [math.inf if max_radius_px is None else max_radius_px(cuts[k][0]) for k in label_cut]
     )
     ok = arc_passes(feats, arc, max_radius_px=rmax)
-    order = np.argsort(lab, kind="stable")
-    bounds = np.searchsorted(lab[order], np.arange(m + 1))
-    out = []
-    for k in range(m) if keep_failed else np.flatnonzero(ok):
-        idx = order[bounds[k] : bounds[k + 1]]
-        if ok[k]:
-            idx = idx[feats.inlier[idx]]
-        rc, l_mm, _ = cuts[int(label_cut[k])]
-        out.append(
-            CurveDomain(
-                cut_radius_m=rc,
-                cut_depth_mm=l_mm,
-                pixel_count=int(feats.n_inliers[k]) if ok[k] else int(c[k]),
-                eccentricity=float(ecc[k]),
-                centroid_px=(float(mu[k]), float(mv[k])),
-                circle_px=(
-                    float(feats.center_u[k]),
-                    float(feats.center_v[k]),
-                    float(feats.radius_px[k]),
-                ),
-                circle_rms_px=float(feats.rms_px[k]),
-                passed=bool(ok[k]),
-                us=us[pix[idx]],
-                vs=vs[pix[idx]],
-                span_deg=float(feats.span_deg[k]),
-            )
+    rc = np.array([cuts[k][0] for k in label_cut.tolist()], dtype=np.float64)
+    l_mm = np.array([cuts[k][1] for k in label_cut.tolist()], dtype=np.float64)
+    out = [
+        d
+        for _, d in _curve_domains(
+            lab, pix, us, vs, c, mu, mv, ecc, feats, ok, rc, l_mm, keep_failed=keep_failed
         )
+    ]
     out.sort(key=lambda d: d.cut_depth_mm)
     return out
 
@@ -992,34 +1028,11 @@ def _arc_domains_all(
     rmax = r_max_m * fx_px / rc
     ok = arc_passes(feats, arc, max_radius_px=rmax)
     l_mm = (first_depth_m + d_k.astype(np.float64) * step_m) * 1000
-    order = np.argsort(lab, kind="stable")
-    bounds = np.searchsorted(lab[order], np.arange(m + 1)).tolist()
-    # Python floats once per array (float(x[k]) per domain is the slow part here)
-    rc_l, l_mm_l, ecc_l = rc.tolist(), l_mm.tolist(), ecc.tolist()
-    mu_l, mv_l, cnt_l = mu.tolist(), mv.tolist(), c.astype(np.int64).tolist()
-    cu_l, cv_l, r_l = feats.center_u.tolist(), feats.center_v.tolist(), feats.radius_px.tolist()
-    rms_l, span_l = feats.rms_px.tolist(), feats.span_deg.tolist()
-    n_in_l, ok_l, agg_l = feats.n_inliers.astype(np.int64).tolist(), ok.tolist(), d_agg.tolist()
-    for k in range(m) if keep_failed else np.flatnonzero(ok).tolist():
-        idx = order[bounds[k] : bounds[k + 1]]
-        if ok_l[k]:
-            idx = idx[feats.inlier[idx]]
-        sel = dpix[idx]
-        out[agg_l[k]].append(
-            CurveDomain(
-                cut_radius_m=rc_l[k],
-                cut_depth_mm=l_mm_l[k],
-                pixel_count=n_in_l[k] if ok_l[k] else cnt_l[k],
-                eccentricity=ecc_l[k],
-                centroid_px=(mu_l[k], mv_l[k]),
-                circle_px=(cu_l[k], cv_l[k], r_l[k]),
-                circle_rms_px=rms_l[k],
-                passed=ok_l[k],
-                us=us[sel],
-                vs=vs[sel],
-                span_deg=span_l[k],
-            )
-        )
+    agg_l = d_agg.tolist()
+    for k, curve in _curve_domains(
+        lab, dpix, us, vs, c, mu, mv, ecc, feats, ok, rc, l_mm, keep_failed=keep_failed
+    ):
+        out[agg_l[k]].append(curve)
     return out
 
 
