@@ -101,45 +101,61 @@ def all_cores() -> int:
         return os.cpu_count() or 1
 
 
-def parse_sizes(text: str) -> tuple[int, ...]:
-    """``"320,640"`` → ``(320, 640)``; each at least 32 px."""
-    sizes: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        try:
-            value = int(part)
-        except ValueError:
-            raise InputError("--sizes", "comma-separated pixel sizes, e.g. 320,640", text) from None
-        if value < 32:
-            raise InputError("--sizes", "sizes of at least 32 px", text)
-        sizes.append(value)
-    if not sizes:
-        raise InputError("--sizes", "at least one size", repr(text))
-    return tuple(dict.fromkeys(sizes))
-
-
-def parse_threads(text: str) -> tuple[int, ...]:
-    """``"1,all"`` → ``(1, all_cores())``; duplicates (``1,all`` on one core) are dropped."""
-    counts: list[int] = []
+def _parse_counts(
+    text: str,
+    *,
+    option: str,
+    example: str,
+    minimum: int,
+    too_small: str,
+    empty: str,
+    words: dict[str, int],
+) -> tuple[int, ...]:
+    """Comma-separated integers >= ``minimum`` (or one of ``words``), duplicates dropped."""
+    values: list[int] = []
     for part in text.split(","):
         part = part.strip().lower()
         if not part:
             continue
-        if part == "all":
-            counts.append(all_cores())
+        if part in words:
+            values.append(words[part])
             continue
         try:
             value = int(part)
         except ValueError:
-            raise InputError("--threads", "thread counts or 'all', e.g. 1,all", text) from None
-        if value < 1:
-            raise InputError("--threads", "positive thread counts", text)
-        counts.append(value)
-    if not counts:
-        raise InputError("--threads", "at least one thread count", repr(text))
-    return tuple(dict.fromkeys(counts))
+            raise InputError(option, example, text) from None
+        if value < minimum:
+            raise InputError(option, too_small, text)
+        values.append(value)
+    if not values:
+        raise InputError(option, empty, repr(text))
+    return tuple(dict.fromkeys(values))
+
+
+def parse_sizes(text: str) -> tuple[int, ...]:
+    """``"320,640"`` → ``(320, 640)``; each at least 32 px."""
+    return _parse_counts(
+        text,
+        option="--sizes",
+        example="comma-separated pixel sizes, e.g. 320,640",
+        minimum=32,
+        too_small="sizes of at least 32 px",
+        empty="at least one size",
+        words={},
+    )
+
+
+def parse_threads(text: str) -> tuple[int, ...]:
+    """``"1,all"`` → ``(1, all_cores())``; duplicates (``1,all`` on one core) are dropped."""
+    return _parse_counts(
+        text,
+        option="--threads",
+        example="thread counts or 'all', e.g. 1,all",
+        minimum=1,
+        too_small="positive thread counts",
+        empty="at least one thread count",
+        words={"all": all_cores()},
+    )
 
 
 def bench_image(size_px: int, *, seed: int = 0) -> NDArray[np.uint8]:
